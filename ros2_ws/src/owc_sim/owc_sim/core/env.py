@@ -1,0 +1,151 @@
+"""BatchedEnv: B environments of one task, stepped together (VMAS-style, batch first).
+
+No auto-reset: ``done[b]`` turns True when env b has taken ``max_steps`` steps; call
+``reset(env_index=...)`` for the envs you want to restart.
+"""
+from __future__ import annotations
+
+import math
+from typing import Dict, Optional, Sequence, Tuple, Union
+
+import torch
+
+from .camera import cast_rays, owc_links, scans_from_hits, topology_from_hits
+from .config import EnvConfig
+from .observation import History, Observation, frame_fields
+from .scenarios import SCENARIOS
+from .world import World
+
+Index = Union[None, int, Sequence[int], torch.Tensor]
+
+
+class BatchedEnv:
+    def __init__(self, cfg: EnvConfig, generator: Optional[torch.Generator] = None) -> None:
+        self.cfg = cfg
+        self.device = torch.device(cfg.device)
+        self.generator = generator if generator is not None else \
+            torch.Generator(device=self.device).manual_seed(cfg.seed)
+        self.scenario = SCENARIOS[cfg.task](cfg)
+        self.world = World(self.scenario.make_world(), cfg.batch_size, cfg.field_half_size,
+                           cfg.contact_iterations, self.device)
+        self.fov = math.radians(cfg.fov_deg)  # rad
+        self.rx_fov = math.radians(cfg.rx_fov_deg if cfg.rx_fov_deg is not None else cfg.fov_deg)
+        self.history = History(cfg.history)
+        self._hit: Optional[torch.Tensor] = None  # [B, A, W] entity index per pixel
+        self._heard: Optional[torch.Tensor] = None  # [B, A, A] bool
+
+    # -- static description (contract names) ------------------------------------------
+    batch_size = property(lambda self: self.cfg.batch_size)
+    n_agents = property(lambda self: self.world.n_agents)
+    n_entities = property(lambda self: self.world.n_entities)
+    entity_names = property(lambda self: self.world.names)
+    palette = property(lambda self: self.world.palette)  # [M, 3]
+    is_adversary = property(lambda self: self.world.is_adversary)  # [A] bool
+    max_distance = property(lambda self: self.world.max_distance)  # [A] m
+    can_comm = property(lambda self: ~self.world.is_adversary)  # [A] bool
+
+    def _index(self, env_index: Index) -> torch.Tensor:
+        if env_index is None:
+            return torch.arange(self.batch_size, device=self.device)
+        idx = torch.as_tensor(env_index, dtype=torch.long, device=self.device).reshape(-1)
+        if idx.numel() and (idx.min() < 0 or idx.max() >= self.batch_size):
+            raise IndexError(f"env_index {idx.tolist()} outside [0, {self.batch_size})")
+        return idx
+
+    def _mask(self, idx: torch.Tensor) -> torch.Tensor:
+        mask = torch.zeros(self.batch_size, dtype=torch.bool, device=self.device)
+        mask[idx] = True
+        return mask
+
+    # -- reset ----------------------------------------------------------------------------
+    def reset(self, env_index: Index = None) -> Observation:
+        """Random placement of all envs (None) or the chosen ones; returns the observation."""
+        idx = self._index(env_index)
+        self.scenario.reset_world_at(self.world, idx, self.generator)
+        return self._after_reset(idx)
+
+    def reset_world_at(self, env_index: Index = None, agent_pos=None, agent_dir=None,
+                       landmark_pos=None) -> Observation:
+        """Explicit placement (ROS reset service, hand-built tests), no contact resolution.
+
+        agent_pos [n, A, 2] or [A, 2] m, agent_dir [n, A] or [A] rad, landmark_pos
+        [n, E - A, 2] or [E - A, 2] m (every non-agent entity: landmarks then obstacles).
+        A field left None keeps its current value.
+        """
+        idx = self._index(env_index)
+        w, a = self.world, self.world.n_agents
+        pos, vdir = w.pos.clone(), w.view_dir.clone()
+        if agent_pos is not None:
+            pos[idx, :a] = self._as(agent_pos).expand(idx.numel(), a, 2)
+        if landmark_pos is not None:
+            pos[idx, a:] = self._as(landmark_pos).expand(idx.numel(), w.n_entities - a, 2)
+        if agent_dir is not None:
+            vdir[idx] = self._as(agent_dir).expand(idx.numel(), a)
+        w.pos, w.view_dir = pos, vdir
+        return self._after_reset(idx)
+
+    def _as(self, x) -> torch.Tensor:
+        return torch.as_tensor(x, dtype=torch.float32, device=self.device)
+
+    def _after_reset(self, idx: torch.Tensor) -> Observation:
+        w = self.world
+        mask = self._mask(idx)
+        w.steps = torch.where(mask, torch.zeros_like(w.steps), w.steps)
+        w.contact = w.contact & ~mask[:, None, None]
+        self.scenario.reset_flags(w, mask)
+        frame, extra = self._sense()
+        self.history.fill(frame, mask)
+        return self._observation(extra)
+
+    # -- step -----------------------------------------------------------------------------
+    def step(self, action: torch.Tensor
+             ) -> Tuple[Observation, torch.Tensor, torch.Tensor, Dict[str, torch.Tensor]]:
+        """action [B, A, 2] = (theta rad, s m) -> (obs, reward [B, A], done [B], info)."""
+        action = self._as(action)
+        if action.shape != (self.batch_size, self.n_agents, 2):
+            raise ValueError(f"action shape {tuple(action.shape)} != "
+                             f"{(self.batch_size, self.n_agents, 2)} [B, A, (theta, s)]")
+        self.world.apply_action(action)
+        reward = self.scenario.reward(self.world)
+        info = self.scenario.info(self.world)
+        frame, extra = self._sense()
+        self.history.push(frame)
+        done = self.world.steps >= self.cfg.max_steps
+        return self._observation(extra), reward, done, info
+
+    # -- sensing ----------------------------------------------------------------------------
+    def _sense(self):
+        w = self.world
+        self._hit = cast_rays(w.agent_pos, w.view_dir, w.pos, w.radius, self.fov,
+                              self.cfg.scan_width)
+        scan = scans_from_hits(self._hit, w.palette)
+        s_self = topology_from_hits(self._hit, w.n_entities)
+        self._heard = self.owc_links()
+        frame = frame_fields(scan, w.agent_pos, w.view_dir, s_self, self._heard)
+        return frame, (w.agent_pos.clone(), w.view_dir.clone(), s_self)
+
+    def owc_links(self) -> torch.Tensor:
+        """heard [B, A, A] bool for the current state (the ROS sim node's optical channel)."""
+        w, c = self.world, self.cfg
+        return owc_links(w.agent_pos, w.view_dir, w.pos, w.radius, self.can_comm, c.comm,
+                         self.rx_fov, c.owc_max_range, c.owc_ber, c.owc_frame_bits,
+                         self.generator)
+
+    def _observation(self, extra) -> Observation:
+        pos, vdir, s_self = extra
+        b = self.history.buf
+        return Observation(scans=b["scans"], pos=pos, view_dir=vdir, self_topology=s_self,
+                           topology=b["topology"], heard=b["heard"], comm_pos=b["comm_pos"],
+                           comm_dir=b["comm_dir"])
+
+    @property
+    def hits(self) -> torch.Tensor:
+        """[B, A, W] entity index seen by each pixel now (n_entities = background)."""
+        return self._hit
+
+
+def make_env(cfg: EnvConfig, generator: Optional[torch.Generator] = None) -> BatchedEnv:
+    """The contract's entry point: an env of cfg.task with B = cfg.batch_size."""
+    if not isinstance(cfg, EnvConfig):
+        raise TypeError(f"make_env expects an EnvConfig, got {type(cfg).__name__}")
+    return BatchedEnv(cfg, generator)
