@@ -1,0 +1,54 @@
+"""Test-wide set-up: the pure core is imported straight from the source tree.
+
+Node processes started by integration tests run from the colcon install instead (see
+scripts/env.sh); `make test` rebuilds it first, so both are the same code.
+"""
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tests/ros_helpers.py
+
+REPO = Path(__file__).resolve().parents[1]
+for pkg in ("owc_sim", "owc_policy", "owc_hw"):
+    path = str(REPO / "ros2_ws" / "src" / pkg)
+    if path not in sys.path:
+        sys.path.insert(0, path)
+
+# Keep unit tests to one thread: the CI machine has two cores and tests run beside other work.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+try:
+    import torch
+
+    torch.set_num_threads(1)
+except ImportError:  # pragma: no cover - torch is in the lock file
+    pass
+
+
+@pytest.fixture
+def repo_root() -> Path:
+    return REPO
+
+
+@pytest.fixture(scope="session")
+def ros_context():
+    """rclpy initialised in this test process, on a ROS domain of this test run's own."""
+    from ros_helpers import claim_domain, require_ros_env
+
+    require_ros_env()
+    claim_domain()
+    import rclpy
+
+    rclpy.init()
+    yield rclpy
+    rclpy.try_shutdown()
+
+
+@pytest.fixture
+def ros_node(ros_context, request):
+    """A fresh test-side node per test, destroyed afterwards."""
+    node = ros_context.create_node("test_" + request.node.name.replace("[", "_").replace("]", "")[:40])
+    yield node
+    node.destroy_node()

@@ -1,0 +1,135 @@
+"""Helpers for topic-level tests: a ROS domain of the test run's own, node processes started the
+way the run script starts them (scripts/ros2_run), and waiting on topics.
+
+Nothing here is mocked: nodes are separate processes talking real Fast DDS over shared memory,
+discovery limited to this host.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+REPO = Path(__file__).resolve().parents[1]
+_domain_lock = None
+
+
+def claim_domain() -> int:
+    """Hold an exclusive lock on a free ROS domain id (1..100) for the life of this process.
+
+    The same lock files as scripts/env.sh, so tests never share a domain with a demo or another
+    test run on this host.
+    """
+    global _domain_lock
+    if _domain_lock is not None:
+        return int(os.environ["ROS_DOMAIN_ID"])
+    for domain in range(1, 101):
+        handle = open(f"/tmp/owc-ros-domain-{domain}.lock", "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        _domain_lock = handle
+        os.environ["ROS_DOMAIN_ID"] = str(domain)
+        return domain
+    raise RuntimeError("all ROS domains 1..100 are in use on this host")
+
+
+def require_ros_env() -> None:
+    """Fail with a clear message when the test was not started under scripts/env.sh."""
+    missing = [k for k in ("AMENT_PREFIX_PATH", "RMW_IMPLEMENTATION") if not os.environ.get(k)]
+    if missing or os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
+        raise RuntimeError(
+            "ROS tests need the project environment: run `make test`, or "
+            "`. scripts/env.sh && python -m pytest ...` after scripts/setup.sh"
+        )
+
+
+class NodeProcess:
+    """One node in its own process, started with scripts/ros2_run; output goes to a log file."""
+
+    def __init__(self, pkg: str, exe: str, args: Sequence[str] = (), log_dir: Path | None = None,
+                 namespace: str | None = None, params: dict | None = None) -> None:
+        ros_args = []
+        if namespace:
+            ros_args += ["-r", f"__ns:={namespace}"]
+        for key, value in (params or {}).items():
+            ros_args += ["-p", f"{key}:={_param_text(value)}"]
+        cmd = [str(REPO / "scripts" / "ros2_run"), pkg, exe, *args]
+        if ros_args:
+            cmd += ["--ros-args", *ros_args]
+        self.cmd = cmd
+        log_dir = log_dir or Path(os.environ.get("ROS_LOG_DIR", "/tmp"))
+        log_dir.mkdir(parents=True, exist_ok=True)
+        name = f"{namespace or ''}_{exe}".strip("/").replace("/", "_")
+        self.log_path = log_dir / f"{name}.{os.getpid()}.{int(time.time() * 1000) % 10**6}.log"
+        self._log = open(self.log_path, "w")
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+
+    @classmethod
+    def script(cls, path: Path, args: Sequence[str] = (), log_dir: Path | None = None) -> "NodeProcess":
+        """A node script run with this interpreter (test-only helper nodes)."""
+        self = cls.__new__(cls)
+        self.cmd = [os.environ.get("OWC_VENV", str(REPO / ".venv")) + "/bin/python", str(path), *args]
+        log_dir = log_dir or Path(os.environ.get("ROS_LOG_DIR", "/tmp"))
+        self.log_path = log_dir / f"{path.stem}.{os.getpid()}.log"
+        self._log = open(self.log_path, "w")
+        self.proc = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+        return self
+
+    def output(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def wait_exit(self, timeout: float) -> int:
+        return self.proc.wait(timeout=timeout)
+
+    def stop(self, timeout: float = 5.0) -> int:
+        """SIGINT (what Ctrl-C sends), then SIGKILL if the node does not go."""
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(timeout=timeout)
+        self._log.close()
+        return self.proc.returncode
+
+    def __enter__(self) -> "NodeProcess":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def _param_text(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_param_text(v) for v in value) + "]"
+    if isinstance(value, str):
+        return value
+    return repr(value)
+
+
+def spin_until(node, predicate: Callable[[], bool], timeout: float, period: float = 0.02) -> bool:
+    """Spin `node` until predicate() holds or timeout (s) passes; returns whether it held."""
+    import rclpy
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=period)
+        if predicate():
+            return True
+    return predicate()
