@@ -11,6 +11,7 @@ from typing import Dict, Optional, Sequence, Tuple, Union
 import torch
 
 from .camera import cast_rays, owc_links, scans_from_hits, topology_from_hits
+from . import kernels
 from .config import EnvConfig
 from .observation import History, Observation, frame_fields
 from .scenarios import SCENARIOS
@@ -33,6 +34,9 @@ class BatchedEnv:
         self.history = History(cfg.history)
         self._hit: Optional[torch.Tensor] = None  # [B, A, W] entity index per pixel
         self._heard: Optional[torch.Tensor] = None  # [B, A, A] bool
+        # numba kernels on CPU (see kernels.py); the torch reference otherwise.
+        self.use_numba = kernels.HAVE_NUMBA and self.device.type == "cpu"
+        self.world.use_numba = self.use_numba
 
     # -- static description (contract names) ------------------------------------------
     batch_size = property(lambda self: self.cfg.batch_size)
@@ -116,10 +120,20 @@ class BatchedEnv:
     # -- sensing ----------------------------------------------------------------------------
     def _sense(self):
         w = self.world
-        self._hit = cast_rays(w.agent_pos, w.view_dir, w.pos, w.radius, self.fov,
-                              self.cfg.scan_width)
-        scan = scans_from_hits(self._hit, w.palette)
-        s_self = topology_from_hits(self._hit, w.n_entities)
+        if self.use_numba:
+            n_b, n_a, width = self.batch_size, w.n_agents, self.cfg.scan_width
+            hit = torch.empty(n_b, n_a, width, dtype=torch.long)
+            scan = torch.empty(n_b, n_a, width, 3)
+            s_self = torch.empty(n_b, n_a, w.n_entities)
+            kernels.sense_kernel(w.agent_pos.numpy(), w.view_dir.numpy(), w.pos.numpy(),
+                                 w.radius.numpy(), w.palette.numpy(), self.fov, width,
+                                 hit.numpy(), scan.numpy(), s_self.numpy())
+            self._hit = hit
+        else:
+            self._hit = cast_rays(w.agent_pos, w.view_dir, w.pos, w.radius, self.fov,
+                                  self.cfg.scan_width)
+            scan = scans_from_hits(self._hit, w.palette)
+            s_self = topology_from_hits(self._hit, w.n_entities)
         self._heard = self.owc_links()
         frame = frame_fields(scan, w.agent_pos, w.view_dir, s_self, self._heard)
         return frame, (w.agent_pos.clone(), w.view_dir.clone(), s_self)
@@ -127,6 +141,13 @@ class BatchedEnv:
     def owc_links(self) -> torch.Tensor:
         """heard [B, A, A] bool for the current state (the ROS sim node's optical channel)."""
         w, c = self.world, self.cfg
+        if self.use_numba and c.comm == "owc" and c.owc_ber == 0.0:
+            heard = torch.empty(self.batch_size, w.n_agents, w.n_agents, dtype=torch.bool)
+            rng2 = math.inf if c.owc_max_range is None else c.owc_max_range ** 2
+            kernels.owc_kernel(w.agent_pos.numpy(), w.view_dir.numpy(), w.pos.numpy(),
+                               w.radius.numpy(), self.can_comm.numpy(),
+                               math.cos(self.rx_fov / 2), rng2, heard.numpy())
+            return heard
         return owc_links(w.agent_pos, w.view_dir, w.pos, w.radius, self.can_comm, c.comm,
                          self.rx_fov, c.owc_max_range, c.owc_ber, c.owc_frame_bits,
                          self.generator)

@@ -12,6 +12,8 @@ from typing import List
 
 import torch
 
+from . import kernels
+
 # 6 levels per channel (multiples of 51/255): exact through uint8 images.
 _GOOD = [(255, 0, 0), (0, 255, 0), (0, 0, 255), (255, 255, 0), (0, 255, 255), (255, 0, 255),
          (255, 153, 0), (153, 0, 255), (0, 153, 255), (153, 255, 0), (255, 0, 153), (0, 255, 153)]
@@ -59,6 +61,7 @@ class World:
         self.batch_size = batch_size
         self.half_size = half_size  # field is [-L, L]^2 m
         self.contact_iterations = contact_iterations
+        self.use_numba = False  # the env switches the numba kernels on (CPU only)
         self.device = device
         self.radius = torch.tensor(spec.radius, dtype=torch.float32, device=device)  # [E] m
         self.collide = torch.tensor(spec.collide, dtype=torch.bool, device=device)  # [E]
@@ -97,7 +100,14 @@ class World:
         step = torch.stack([torch.cos(theta) * s, torch.sin(theta) * s], -1)
         proposed = self.pos.clone()
         proposed[:, :self.n_agents] += step
-        self.contact = self._overlap(proposed)[0] > 0
+        if self.use_numba:
+            contact = torch.empty(self.batch_size, self.n_agents, self.n_entities,
+                                  dtype=torch.bool)
+            kernels.overlap_kernel(proposed.numpy(), self.n_agents, self.radius.numpy(),
+                                   self._pair.numpy(), contact.numpy())
+            self.contact = contact
+        else:
+            self.contact = self._overlap(proposed)[0] > 0
         self.pos = self.resolve_contacts(proposed)
         self.view_dir = theta
         self.steps = self.steps + 1
@@ -117,6 +127,10 @@ class World:
         """A few Jacobi passes of pairwise separation, then clamp agents into the field."""
         a, lim = self.n_agents, self.half_size
         pos = pos.clone()
+        if self.use_numba:
+            kernels.contact_kernel(pos.numpy(), a, self.radius.numpy(), self._pair.numpy(),
+                                   self._push.numpy(), self.contact_iterations, lim)
+            return pos
         for _ in range(self.contact_iterations):
             depth, normal = self._overlap(pos)
             shift = ((depth * self._push)[..., None] * normal).sum(2)  # [B, A, 2] m
