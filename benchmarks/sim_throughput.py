@@ -1,0 +1,111 @@
+"""Env-steps/s of owc_sim.core simple_spread (N = 3, OWC, 64-pixel scans over 100 deg for every
+agent every step) at B = 1, 64, 1024, 4096, against MPE2 simple_spread_v3 (B = 1) and VMAS
+simple_spread (B = 1024, no camera). One CPU thread for everyone. Last line: one JSON object.
+
+    .venv/bin/python benchmarks/sim_throughput.py [--seconds 2]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ros2_ws" / "src" / "owc_sim"))
+from owc_sim.core import EnvConfig, kernels, make_env  # noqa: E402
+
+
+def timed(step, batch: int, seconds: float, warmup: int = 5) -> float:
+    for _ in range(warmup):
+        step()
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        step()
+        n += 1
+    return n * batch / (time.perf_counter() - t0)
+
+
+def bench_owc(batch: int, seconds: float) -> float:
+    env = make_env(EnvConfig(task="simple_spread", batch_size=batch, n_agents=3, comm="owc",
+                             fov_deg=100.0, scan_width=64, max_steps=20, seed=0))
+    env.reset()
+    gen = torch.Generator().manual_seed(0)
+    acts = torch.rand(16, batch, 3, 2, generator=gen) * torch.tensor([2 * math.pi, 0.2])
+    acts[..., 0] -= math.pi
+    state = {"k": 0}
+
+    def step():
+        k = state["k"] = state["k"] + 1
+        _, _, done, _ = env.step(acts[k % 16])
+        if k % 20 == 0:  # every env reaches max_steps together
+            env.reset()
+    return timed(step, batch, seconds)
+
+
+def bench_mpe2(seconds: float) -> float:
+    import numpy as np
+    from mpe2 import simple_spread_v3
+    env = simple_spread_v3.parallel_env(N=3, max_cycles=20, continuous_actions=True)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    acts = [{a: rng.random(5, dtype=np.float32) for a in env.possible_agents} for _ in range(16)]
+    state = {"k": 0}
+
+    def step():
+        state["k"] += 1
+        env.step(acts[state["k"] % 16])
+        if not env.agents:
+            env.reset()
+    return timed(step, 1, seconds)
+
+
+def bench_vmas(batch: int, seconds: float) -> float:
+    import vmas
+    env = vmas.make_env("simple_spread", num_envs=batch, device="cpu", continuous_actions=True,
+                        seed=0, n_agents=3)
+    env.reset()
+    gen = torch.Generator().manual_seed(0)
+    acts = [[torch.rand(batch, 2, generator=gen) * 2 - 1 for _ in env.agents]
+            for _ in range(16)]
+    state = {"k": 0}
+
+    def step():
+        state["k"] += 1
+        env.step(acts[state["k"] % 16])
+        if state["k"] % 20 == 0:
+            env.reset()
+    return timed(step, batch, seconds)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--seconds", type=float, default=2.0)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    print(f"torch {torch.__version__}, 1 thread, numba kernels: {kernels.HAVE_NUMBA}")
+    res: dict = {}
+    for b in (1, 64, 1024, 4096):
+        res[f"owc_b{b}"] = round(bench_owc(b, args.seconds))
+        print(f"owc_sim simple_spread OWC B={b:5d}: {res[f'owc_b{b}']:>10} env-steps/s")
+    for key, fn in (("mpe2_b1", lambda: bench_mpe2(args.seconds)),
+                    ("vmas_b1024", lambda: bench_vmas(1024, args.seconds))):
+        try:
+            res[key] = round(fn())
+            print(f"{key:>10}: {res[key]:>10} env-steps/s")
+        except Exception as exc:  # report exactly why a reference could not run
+            res[key] = None
+            res[key + "_error"] = f"{type(exc).__name__}: {exc}"
+            print(f"{key}: could not run: {res[key + '_error']}")
+    if res.get("vmas_b1024"):
+        res["ratio_b1024_vs_vmas"] = round(res["owc_b1024"] / res["vmas_b1024"], 3)
+    if res.get("mpe2_b1"):
+        res["ratio_b1_vs_mpe2"] = round(res["owc_b1"] / res["mpe2_b1"], 2)
+    print(json.dumps(res))
+
+
+if __name__ == "__main__":
+    main()

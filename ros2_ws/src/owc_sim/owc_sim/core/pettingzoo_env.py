@@ -1,0 +1,79 @@
+"""PettingZoo ParallelEnv over one env of the batched core (B = 1), gymnasium spaces.
+
+Observations are dicts of float32 numpy arrays with the Observation fields minus the batch and
+agent axes (heard as 0/1 floats). Episodes end by truncation at max_steps.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Dict, Optional
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from .config import EnvConfig
+from .env import make_env
+
+
+class OwcParallelEnv(ParallelEnv):
+    metadata = {"name": "owc_v0", "render_modes": []}
+
+    def __init__(self, cfg: Optional[EnvConfig] = None, **options) -> None:
+        cfg = cfg if cfg is not None else EnvConfig(**options)
+        self.cfg = dataclasses.replace(cfg, batch_size=1)
+        self.env = make_env(self.cfg)
+        self.possible_agents = [n for n in self.env.entity_names[:self.env.n_agents]]
+        self.agents = list(self.possible_agents)
+        a, m, t, w = self.env.n_agents, self.env.n_entities, self.cfg.history, self.cfg.scan_width
+        box = lambda shape, lo=-np.inf, hi=np.inf: spaces.Box(lo, hi, shape, np.float32)  # noqa
+        self._obs_space = spaces.Dict({
+            "scans": box((t, w, 3), 0.0, 1.0), "pos": box((2,)),
+            "view_dir": box((), -math.pi, math.pi), "self_topology": box((m,), 0.0, 1.0),
+            "topology": box((t, a, m), 0.0, 1.0), "heard": box((t, a), 0.0, 1.0),
+            "comm_pos": box((t, a, 2)), "comm_dir": box((t, a), -math.pi, math.pi)})
+        self._act_spaces = {
+            name: spaces.Box(np.array([-math.pi, 0.0], np.float32),
+                             np.array([math.pi, float(self.env.max_distance[i])], np.float32))
+            for i, name in enumerate(self.possible_agents)}
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._obs_space
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._act_spaces[agent]
+
+    def _split(self, obs) -> Dict[str, dict]:
+        fields = {k: v[0].to(torch.float32).numpy() for k, v in obs.to_dict().items()}
+        return {name: {k: np.array(v[i], dtype=np.float32) for k, v in fields.items()}
+                for i, name in enumerate(self.possible_agents)}
+
+    def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
+        if seed is not None:
+            self.env.generator.manual_seed(seed)
+        self.agents = list(self.possible_agents)
+        obs = self.env.reset()
+        return self._split(obs), {name: {} for name in self.agents}
+
+    def step(self, actions: Dict[str, np.ndarray]):
+        act = torch.zeros(1, self.env.n_agents, 2)
+        for i, name in enumerate(self.possible_agents):
+            if name in actions:
+                act[0, i] = torch.as_tensor(np.asarray(actions[name], np.float32))
+        obs, reward, done, info = self.env.step(act)
+        names = self.agents
+        trunc = bool(done[0])
+        inf = {k: float(v[0]) for k, v in info.items()}
+        out = (self._split(obs), {n: float(reward[0, i]) for i, n in enumerate(names)},
+               {n: False for n in names}, {n: trunc for n in names},
+               {n: dict(inf) for n in names})
+        if trunc:
+            self.agents = []
+        return out
+
+
+def parallel_env(**options) -> OwcParallelEnv:
+    """PettingZoo-style constructor: parallel_env(task="predator_prey", comm="owc", ...)."""
+    return OwcParallelEnv(EnvConfig(**options))
