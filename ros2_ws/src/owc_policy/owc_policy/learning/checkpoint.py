@@ -1,0 +1,127 @@
+"""Checkpoint format (a directory) and ``load_policy``.
+
+    <dir>/checkpoint.pt   torch.save of {"format_version", "config" (JSON string of
+                          TrainConfig), "spec" (EnvSpec dict), "policy" (state dict),
+                          "learner" (targets + optimisers, optional), "progress" (optional)}
+    <dir>/config.json     the same config + spec + format_version, human-readable
+
+``save(..., policy_only=True)`` drops the critics and the learner state (shipped checkpoints:
+what acting needs -- encoder, LSTM / attention, actor, f, g). Loading refuses, with the
+reason, a different format version, a config that differs from an expected one in a field
+that shapes the networks, an env spec that differs, or tensors whose shapes differ.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, fields
+from pathlib import Path
+from typing import Optional, Tuple, Union
+
+import torch
+
+from .config import ARCH_FIELDS, TrainConfig
+from .features import EnvSpec
+from .policy import Policy
+
+FORMAT_VERSION = 1
+FILE = "checkpoint.pt"
+
+
+class CheckpointError(ValueError):
+    """The checkpoint cannot be used here; the message says why."""
+
+
+def _file(path: Union[str, Path]) -> Path:
+    p = Path(path)
+    return p / FILE if p.is_dir() or p.suffix != ".pt" else p
+
+
+def save(path: Union[str, Path], cfg: TrainConfig, spec: EnvSpec, policy: Policy,
+         learner=None, progress: Optional[dict] = None, policy_only: bool = False) -> Path:
+    d = Path(path)
+    d.mkdir(parents=True, exist_ok=True)
+    state = policy.state_dict()
+    if policy_only:
+        state = {k: v for k, v in state.items() if ".critic." not in k}
+    blob = {"format_version": FORMAT_VERSION, "config": cfg.to_json(), "spec": asdict(spec),
+            "policy": state, "policy_only": policy_only,
+            "learner": None if (policy_only or learner is None) else learner.state_dict(),
+            "progress": progress or {}}
+    tmp = d / (FILE + ".tmp")
+    torch.save(blob, tmp)
+    tmp.replace(d / FILE)
+    (d / "config.json").write_text(json.dumps(
+        {"format_version": FORMAT_VERSION, "config": asdict(cfg), "spec": asdict(spec),
+         "policy_only": policy_only,
+         "progress": {k: v for k, v in (progress or {}).items()
+                      if isinstance(v, (int, float, str))}}, indent=2, sort_keys=True))
+    return d
+
+
+def read(path: Union[str, Path]) -> dict:
+    f = _file(path)
+    if not f.exists():
+        raise CheckpointError(f"no checkpoint at {f}")
+    blob = torch.load(f, map_location="cpu", weights_only=False)
+    if not isinstance(blob, dict) or "format_version" not in blob:
+        raise CheckpointError(f"{f} is not an owc checkpoint (no format_version)")
+    if blob["format_version"] != FORMAT_VERSION:
+        raise CheckpointError(f"{f}: format_version {blob['format_version']} but this code "
+                              f"reads version {FORMAT_VERSION}")
+    return blob
+
+
+def check_config(saved: TrainConfig, expected: TrainConfig) -> None:
+    diff = [f"{k}: checkpoint {getattr(saved, k)!r} != requested {getattr(expected, k)!r}"
+            for k in ARCH_FIELDS if getattr(saved, k) != getattr(expected, k)]
+    if diff:
+        raise CheckpointError("checkpoint config does not match: " + "; ".join(diff))
+
+
+def check_spec(saved: EnvSpec, expected: EnvSpec) -> None:
+    a, b = asdict(saved), asdict(expected)
+    diff = [f"{k}: checkpoint {a[k]!r} != env {b[k]!r}" for k in a if a[k] != b[k]]
+    if diff:
+        raise CheckpointError("checkpoint was trained on a different env: " + "; ".join(diff))
+
+
+def load_state(policy: Policy, state: dict, policy_only: bool) -> None:
+    own = policy.state_dict()
+    missing = [k for k in own if k not in state and not (policy_only and ".critic." in k)]
+    unexpected = [k for k in state if k not in own]
+    shapes = [f"{k}: checkpoint {tuple(v.shape)} != model {tuple(own[k].shape)}"
+              for k, v in state.items() if k in own and tuple(v.shape) != tuple(own[k].shape)]
+    if missing or unexpected or shapes:
+        raise CheckpointError("checkpoint tensors do not fit the network built from its "
+                              f"config: missing {missing[:5]}, unexpected {unexpected[:5]}, "
+                              f"shape mismatches {shapes[:5]}")
+    policy.load_state_dict(state, strict=not policy_only)
+
+
+def load(path: Union[str, Path], expected_cfg: Optional[TrainConfig] = None,
+         expected_spec: Optional[EnvSpec] = None) -> Tuple[TrainConfig, EnvSpec, Policy, dict]:
+    """-> (config, spec, policy, raw blob). Raises CheckpointError with the reason."""
+    blob = read(path)
+    try:
+        cfg = TrainConfig.from_dict(json.loads(blob["config"]))
+        spec = EnvSpec(**blob["spec"])
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{_file(path)}: config cannot be read by this code: {e}") from e
+    if expected_cfg is not None:
+        check_config(cfg, expected_cfg)
+    if expected_spec is not None:
+        check_spec(spec, expected_spec)
+    policy = Policy(cfg, spec)
+    load_state(policy, blob["policy"], bool(blob.get("policy_only")))
+    policy.eval()
+    return cfg, spec, policy, blob
+
+
+def load_policy(path: Union[str, Path], expected_spec: Optional[EnvSpec] = None) -> Policy:
+    """The acting policy of a checkpoint (directory or .pt file), rebuilt from its config.
+    ``policy.act(obs, deterministic=True)`` -> action [B, A, 2] (theta abs rad, s m)."""
+    return load(path, expected_spec=expected_spec)[2]
+
+
+def config_fields() -> Tuple[str, ...]:
+    return tuple(f.name for f in fields(TrainConfig))

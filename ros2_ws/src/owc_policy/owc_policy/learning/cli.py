@@ -1,0 +1,60 @@
+"""Dataclass -> argparse (CleanRL style): one ``--flag`` per field, help = the field docstring."""
+from __future__ import annotations
+
+import argparse
+import ast
+import inspect
+import textwrap
+import typing
+from dataclasses import MISSING, fields
+from typing import Dict, Optional
+
+
+def field_docs(cls) -> Dict[str, str]:
+    """Docstrings written under each field (string statements after an annotated assignment)."""
+    try:
+        src = textwrap.dedent(inspect.getsource(cls))
+    except (OSError, TypeError):  # pragma: no cover
+        return {}
+    body = ast.parse(src).body[0].body
+    out: Dict[str, str] = {}
+    for a, b in zip(body, body[1:]):
+        if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name) and \
+                isinstance(b, ast.Expr) and isinstance(getattr(b, "value", None), ast.Constant) \
+                and isinstance(b.value.value, str):
+            out[a.target.id] = " ".join(b.value.value.split())
+    return out
+
+
+def _bool(v: str) -> bool:
+    if v.lower() in ("1", "true", "yes", "on"):
+        return True
+    if v.lower() in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected a boolean, got {v!r}")
+
+
+def parse(cls, argv=None, description: Optional[str] = None, extra=None):
+    docs = field_docs(cls)
+    hints = typing.get_type_hints(cls)
+    p = argparse.ArgumentParser(description=description or cls.__doc__,
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    for f in fields(cls):
+        t = hints[f.name]
+        base = typing.get_args(t)[0] if typing.get_origin(t) is typing.Union else t
+        kind = _bool if base is bool else base
+        default = f.default if f.default is not MISSING else None
+        flag = "--" + f.name.replace("_", "-")
+        if base is bool:
+            p.add_argument(flag, type=_bool, nargs="?", const=True, default=default,
+                           help=docs.get(f.name, ""))
+        else:
+            p.add_argument(flag, type=kind, default=default, help=docs.get(f.name, ""))
+    if extra:
+        extra(p)
+    ns = p.parse_args(argv)
+    kw = {f.name: getattr(ns, f.name) for f in fields(cls)}
+    obj = cls(**kw)
+    if extra:
+        return obj, ns
+    return obj

@@ -1,0 +1,119 @@
+"""Evaluate a checkpoint: N episodes (default 10,000, the paper's count) run batched.
+
+    python -m owc_policy.learning.evaluate --checkpoint runs/NAME/checkpoint --episodes 10000
+
+Figures (good team's view): success rate = mean of info["success"] at the last step
+(simple_spread: fraction of landmarks covered; predator_prey: adversary captured during the
+episode; keep_away: adversary kept off the target) with a 95% interval (normal approximation,
+1.96 standard errors of the per-episode values), mean episode reward (sum over the 20 steps
+of the good agents' mean reward), and arrival rate at steps 10 and 20 (simple_spread:
+covered fraction at that step, as Table II; other tasks: success at that step).
+Last stdout line: one JSON object.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+import torch
+from tqdm import tqdm
+
+from .checkpoint import load
+from .config import TrainConfig
+from .policy import Policy
+
+
+def env_config(cfg: TrainConfig, batch_size: int, seed: int, comm: Optional[str] = None):
+    from owc_sim.core import EnvConfig
+    return EnvConfig(task=cfg.task, batch_size=batch_size, n_agents=cfg.n_agents,
+                     comm=comm or cfg.comm, fov_deg=cfg.fov_deg, scan_width=cfg.scan_width,
+                     max_steps=cfg.max_steps, seed=seed, history=cfg.history)
+
+
+@torch.no_grad()
+def evaluate(policy: Policy, cfg: TrainConfig, episodes: int = 10_000, batch_size: int = 2000,
+             seed: int = 12345, comm: Optional[str] = None, progress: bool = False) -> dict:
+    """Run ``episodes`` episodes of cfg.task with ``policy.act(obs, deterministic=True)``."""
+    from owc_sim.core import make_env
+    t0 = time.time()
+    policy.eval()
+    bsz = min(batch_size, episodes)
+    env = make_env(env_config(cfg, bsz, seed, comm))
+    good = ~env.is_adversary
+    succ, rew, arr10, arr20 = [], [], [], []
+    metric = "covered_fraction" if cfg.task == "simple_spread" else "success"
+    done_eps = 0
+    bar = tqdm(total=episodes, desc="eval", disable=not progress, unit="ep")
+    while done_eps < episodes:
+        obs = env.reset()
+        policy.reset()
+        ret = torch.zeros(bsz)
+        a10 = a20 = None
+        info = {}
+        for t in range(1, cfg.max_steps + 1):
+            obs, r, done, info = env.step(policy.act(obs, deterministic=True))
+            ret += r[:, good].mean(-1)
+            if t == 10:
+                a10 = info[metric].float().clone()
+            if t == 20:
+                a20 = info[metric].float().clone()
+        n = min(bsz, episodes - done_eps)
+        succ.append(info["success"].float()[:n])
+        rew.append(ret[:n])
+        arr10.append((a10 if a10 is not None else info[metric].float())[:n])
+        arr20.append((a20 if a20 is not None else info[metric].float())[:n])
+        done_eps += n
+        bar.update(n)
+    bar.close()
+    s = torch.cat(succ)
+    mean = float(s.mean())
+    ci = 1.96 * float(s.std(unbiased=True)) / math.sqrt(len(s)) if len(s) > 1 else float("nan")
+    return {"task": cfg.task, "algo": cfg.algo, "comm": comm or cfg.comm,
+            "method": cfg.method, "adv_method": cfg.adv_method or cfg.method,
+            "episodes": int(len(s)), "success_rate": 100 * mean, "ci95": 100 * ci,
+            "mean_reward": float(torch.cat(rew).mean()),
+            "arrival_10": 100 * float(torch.cat(arr10).mean()),
+            "arrival_20": 100 * float(torch.cat(arr20).mean()),
+            "wall_s": time.time() - t0}
+
+
+@dataclass
+class EvalArgs:
+    checkpoint: str = ""
+    """Checkpoint directory (or its checkpoint.pt)."""
+    episodes: int = 10_000
+    """Episodes to run (the paper benchmarks 10K episodes of 20 steps)."""
+    batch_size: int = 2000
+    """Envs stepped together."""
+    seed: int = 12345
+    """Env seed of the evaluation (differs from training seeds)."""
+    comm: Optional[str] = None
+    """Override the checkpoint's comm mode (full | owc | none)."""
+    progress: bool = True
+    """tqdm progress bar."""
+    out: Optional[str] = None
+    """Also write the JSON result to this file."""
+
+
+def main(argv=None) -> dict:
+    from .cli import parse
+    args = parse(EvalArgs, argv, "Evaluate an owc checkpoint")
+    torch.set_num_threads(1)
+    cfg, _, policy, _ = load(args.checkpoint)
+    res = evaluate(policy, cfg, args.episodes, args.batch_size, args.seed, args.comm,
+                   args.progress)
+    res["checkpoint"] = args.checkpoint
+    line = json.dumps(res, sort_keys=True)
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write(line + "\n")
+    print(line)
+    return res
+
+
+if __name__ == "__main__":
+    main()

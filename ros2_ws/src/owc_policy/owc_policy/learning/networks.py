@@ -1,0 +1,132 @@
+"""Networks of the paper (Sec. III-D, IV-A) and of the comparison algorithms.
+
+- ``ConvEncoder``: 4 x Conv1d(64 filters, kernel 4) over the T stacked scans, shared by the
+  actor and the critic of a team (the critic trains it, the actor reads it detached).
+- ``MLP``: n linear layers (ReLU between), used for actor / critic (5 x 256) and f / g (4 x 256).
+- ``Actor``: [conv features, own state, communication features (, theta)] -> tanh outputs.
+  vc: one output (s); base: two (theta, s).
+- ``Critic``: centralised (MADDPG / R-MADDPG: all agents' features and actions -> one Q per team
+  agent) or decentralised (DDPG: own features and action -> own Q).
+- ``FNet`` (eq. 2): history -> logits of S-hat^{t+1} for all N_D candidate directions in one
+  pass (theta enters as the index of the output block, i.e. f(., theta_k) for the k-th
+  candidate; exactly the quantised thetas Algorithm 2 evaluates).
+- ``GNet`` (eq. 4): [history with the own newest row replaced, S-hat] -> logit of
+  P(r^{t+1} - r^t > dr). Its first layer is split (history part / S-hat part), which is the
+  same linear map as one layer on the concatenation, so the history part is computed once for
+  all candidates.
+- ``AttentionComm``: MARL-TRANS' attention of the own features over the received messages.
+"""
+from __future__ import annotations
+
+from typing import List, Optional
+
+import torch
+from torch import nn
+
+
+class MLP(nn.Module):
+    def __init__(self, n_in: int, n_out: int, hidden: int, layers: int) -> None:
+        super().__init__()
+        dims = [n_in] + [hidden] * (layers - 1) + [n_out]
+        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(dims[:-1], dims[1:]))
+
+    def forward(self, x: torch.Tensor, first: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """``first``: precomputed pre-activation of layer 0 (used by the split g)."""
+        h = self.layers[0](x) if first is None else first
+        for layer in self.layers[1:]:
+            h = layer(torch.relu(h))
+        return h
+
+
+class ConvEncoder(nn.Module):
+    def __init__(self, in_channels: int, width: int, filters: int, kernel: int, layers: int,
+                 stride: int, padding: int) -> None:
+        super().__init__()
+        mods: List[nn.Module] = []
+        c, w = in_channels, width
+        for _ in range(layers):
+            mods += [nn.Conv1d(c, filters, kernel, stride, padding), nn.ReLU()]
+            c, w = filters, (w + 2 * padding - kernel) // stride + 1
+        if w < 1:
+            raise ValueError(f"conv stack reduces width {width} to {w}: fewer layers or stride 1")
+        self.net = nn.Sequential(*mods)
+        self.out_dim = c * w
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x [..., C, W] -> [..., out_dim]."""
+        lead = x.shape[:-2]
+        y = self.net(x.reshape(-1, *x.shape[-2:]))
+        return y.reshape(*lead, -1)
+
+
+class Actor(nn.Module):
+    """Deterministic actor: returns the tanh pre-image (caller squashes, adds noise)."""
+
+    def __init__(self, n_in: int, n_out: int, hidden: int, layers: int) -> None:
+        super().__init__()
+        self.mlp = MLP(n_in, n_out, hidden, layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.mlp(x)
+
+
+class Critic(nn.Module):
+    """centralised: x [N, A*D + A*3] -> [N, n_team]; decentralised: x [N, D + 3] -> [N, 1]."""
+
+    def __init__(self, n_in: int, n_out: int, hidden: int, layers: int) -> None:
+        super().__init__()
+        self.mlp = MLP(n_in, n_out, hidden, layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.mlp(x)
+
+
+class FNet(nn.Module):
+    """f: history [N, D] -> logits [N, N_D, M]."""
+
+    def __init__(self, n_in: int, n_entities: int, n_directions: int, hidden: int,
+                 layers: int) -> None:
+        super().__init__()
+        self.m, self.k = n_entities, n_directions
+        self.mlp = MLP(n_in, n_entities * n_directions, hidden, layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.mlp(x).reshape(*x.shape[:-1], self.k, self.m)
+
+
+class GNet(nn.Module):
+    """g: (history [N, D], S-hat [N, M]) -> logit [N]."""
+
+    def __init__(self, n_in: int, n_entities: int, hidden: int, layers: int) -> None:
+        super().__init__()
+        self.mlp = MLP(n_in, 1, hidden, layers)
+        self.s_in = nn.Linear(n_entities, hidden, bias=False)
+
+    def first_hist(self, hist: torch.Tensor) -> torch.Tensor:
+        return self.mlp.layers[0](hist)
+
+    def from_first(self, first: torch.Tensor, s_hat: torch.Tensor) -> torch.Tensor:
+        return self.mlp(None, first=first + self.s_in(s_hat)).squeeze(-1)
+
+    def forward(self, hist: torch.Tensor, s_hat: torch.Tensor) -> torch.Tensor:
+        return self.from_first(self.first_hist(hist), s_hat)
+
+
+class AttentionComm(nn.Module):
+    """Multi-head attention of the agent (query: own features) over messages (key / value:
+    one token per history step and sender: heard, relative pos, direction, topology row).
+    Own message is always present, so no row is fully masked."""
+
+    def __init__(self, query_dim: int, msg_dim: int, embed: int, heads: int) -> None:
+        super().__init__()
+        self.q = nn.Linear(query_dim, embed)
+        self.kv = nn.Linear(msg_dim, embed)
+        self.attn = nn.MultiheadAttention(embed, heads, batch_first=True)
+        self.out_dim = embed
+
+    def forward(self, query: torch.Tensor, msgs: torch.Tensor, mask: torch.Tensor):
+        """query [N, Q], msgs [N, L, D], mask [N, L] bool (True = heard) -> [N, embed]."""
+        q = self.q(query)[:, None]
+        kv = self.kv(msgs)
+        out, _ = self.attn(q, kv, kv, key_padding_mask=~mask, need_weights=False)
+        return out[:, 0]

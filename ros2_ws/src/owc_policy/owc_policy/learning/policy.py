@@ -1,0 +1,250 @@
+"""Per-team models and the ``Policy`` that acts (training, evaluation and the ROS node).
+
+A team (good agents; the adversary) owns one conv encoder, an actor, a critic and -- with
+method vc -- f and g. ``Policy.act(obs)`` is *the* acting code: the trainer, the evaluator and
+the policy node all call it, so the 36-angle search is the same everywhere.
+
+Action pipeline per agent (Sec. III-A / III-D): choose the new view direction theta (vc: f/g
+search over N_D candidates relative to the current view; base: the actor's first output,
+pi * tanh), then the distance s = S * (tanh(u) + 1) / 2 along theta. The env receives the
+absolute theta = view_dir + theta_rel.
+"""
+from __future__ import annotations
+
+import math
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import torch
+from torch import nn
+
+from .config import TrainConfig
+from .features import EnvSpec, g_history, obs_vectors
+from .networks import AttentionComm, ConvEncoder, Critic, FNet, GNet, MLP
+from .vc import candidate_angles, search
+
+
+def wrap(x: torch.Tensor) -> torch.Tensor:
+    return torch.remainder(x + math.pi, 2 * math.pi) - math.pi
+
+
+class TeamModel(nn.Module):
+    def __init__(self, cfg: TrainConfig, spec: EnvSpec, agents: List[int], method: str) -> None:
+        super().__init__()
+        self.agents = list(agents)
+        self.method = method
+        self.algo = cfg.algo
+        a, m, t = spec.n_agents, spec.n_entities, spec.history
+        self.encoder = ConvEncoder(3 * t, spec.scan_width, cfg.conv_filters, cfg.conv_kernel,
+                                   cfg.conv_layers, cfg.conv_stride, cfg.conv_padding)
+        feat = self.encoder.out_dim
+        self.lstm: Optional[nn.LSTMCell] = None
+        if cfg.algo == "rmaddpg":
+            self.lstm = nn.LSTMCell(feat, cfg.lstm_hidden)
+            feat = cfg.lstm_hidden
+        self.attn: Optional[AttentionComm] = None
+        if cfg.algo == "marl_trans":
+            self.attn = AttentionComm(feat + spec.state_dim, 5 + m, cfg.mlp_hidden,
+                                      cfg.attn_heads)
+            self.agent_dim = feat + spec.state_dim + self.attn.out_dim
+        else:
+            self.agent_dim = feat + spec.state_dim + spec.comm_dim
+        self.n_act = 1 if method == "vc" else 2
+        extra = 2 if method == "vc" else 0
+        self.actor = MLP(self.agent_dim + extra, self.n_act, cfg.mlp_hidden, cfg.mlp_layers)
+        if cfg.algo == "marl_trans":
+            self.log_std = nn.Parameter(torch.full((self.n_act,), -0.5))
+            self.critic = MLP(self.agent_dim + extra, 1, cfg.mlp_hidden, cfg.mlp_layers)
+        elif cfg.algo == "ddpg":
+            self.critic = Critic(self.agent_dim + 3, 1, cfg.mlp_hidden, cfg.mlp_layers)
+        else:  # centralised: every agent's features and action -> Q per team agent
+            self.critic = Critic(a * (self.agent_dim + 3), len(agents), cfg.mlp_hidden,
+                                 cfg.mlp_layers)
+        self.f: Optional[FNet] = None
+        self.g: Optional[GNet] = None
+        if method == "vc":
+            hist = spec.state_dim + spec.comm_dim
+            self.f = FNet(hist, m, cfg.n_directions, cfg.fg_hidden, cfg.fg_layers)
+            self.g = GNet(hist, m, cfg.fg_hidden, cfg.fg_layers)
+
+    # -- feature pipeline --------------------------------------------------------------
+    def features(self, scan_in, state, comm, rnn=None):
+        """[.., C, W], [.., S], [.., Cm] (+ LSTM state ([.., H], [.., H])) -> x [.., D], new rnn."""
+        z = self.encoder(scan_in)
+        new_rnn = None
+        if self.lstm is not None:
+            lead = z.shape[:-1]
+            if rnn is None:
+                zero = z.new_zeros(*lead, self.lstm.hidden_size)
+                rnn = (zero, zero)
+            h, c = self.lstm(z.reshape(-1, z.shape[-1]),
+                             (rnn[0].reshape(-1, rnn[0].shape[-1]),
+                              rnn[1].reshape(-1, rnn[1].shape[-1])))
+            h, c = h.reshape(*lead, -1), c.reshape(*lead, -1)
+            z, new_rnn = h, (h, c)
+        return self.head_input(z, state, comm), new_rnn
+
+    def head_input(self, z, state, comm):
+        if self.attn is None:
+            return torch.cat([z, state, comm], -1)
+        lead = z.shape[:-1]
+        q = torch.cat([z, state], -1).reshape(-1, z.shape[-1] + state.shape[-1])
+        n_tok = comm.shape[-1]
+        d = self.attn.kv.in_features
+        msgs = comm.reshape(-1, n_tok // d, d)
+        mask = msgs[..., 0] > 0.5
+        ctx = self.attn(q, msgs, mask).reshape(*lead, -1)
+        return torch.cat([z, state, ctx], -1)
+
+    def actor_input(self, x: torch.Tensor, theta_rel: Optional[torch.Tensor]) -> torch.Tensor:
+        if self.method == "vc":
+            return torch.cat([x, torch.cos(theta_rel)[..., None],
+                              torch.sin(theta_rel)[..., None]], -1)
+        return x
+
+
+def squash(u: torch.Tensor, method: str, max_dist: torch.Tensor,
+           theta_rel: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, torch.Tensor]:
+    """actor output in [-1, 1] (already tanh'ed, noise added) -> (theta_rel rad, s m)."""
+    if method == "vc":
+        s_unit = u[..., 0]
+    else:
+        theta_rel = wrap(math.pi * u[..., 0])
+        s_unit = u[..., 1]
+    s = max_dist * (s_unit.clamp(-1, 1) + 1) / 2
+    return theta_rel, s
+
+
+def critic_action(theta_rel: torch.Tensor, s: torch.Tensor, max_dist: torch.Tensor):
+    """[.., 3] = cos, sin of theta_rel, s scaled to [-1, 1]."""
+    return torch.stack([torch.cos(theta_rel), torch.sin(theta_rel), 2 * s / max_dist - 1], -1)
+
+
+class Policy(nn.Module):
+    """All teams' models. ``act`` is the one acting function (see module doc)."""
+
+    def __init__(self, cfg: TrainConfig, spec: EnvSpec) -> None:
+        super().__init__()
+        self.cfg, self.spec = cfg, spec
+        self.teams = nn.ModuleList(
+            TeamModel(cfg, spec, agents, cfg.team_method(adversary=ti == 1))
+            for ti, agents in enumerate(spec.teams))
+        self.register_buffer("max_dist", torch.tensor(spec.max_distance, dtype=torch.float32))
+        self.register_buffer("angles", candidate_angles(cfg.n_directions))
+        self.rnn: Dict[int, Tuple[torch.Tensor, torch.Tensor]] = {}
+        self.noise_std = 0.0
+
+    def reset(self, env_mask: Optional[torch.Tensor] = None) -> None:
+        """Clear recurrent state (all envs, or those where env_mask [B] is True)."""
+        if env_mask is None:
+            self.rnn = {}
+            return
+        for k, (h, c) in self.rnn.items():
+            keep = (~env_mask).float().view(-1, *([1] * (h.dim() - 1)))
+            self.rnn[k] = (h * keep, c * keep)
+
+    def check_obs(self, obs, agents: Sequence[int]) -> None:
+        """Raise ValueError naming the field when obs does not fit this policy's env spec."""
+        sp = self.spec
+        t, w, m, a = sp.history, sp.scan_width, sp.n_entities, sp.n_agents
+        n = len(agents)
+        want = {"scans": (n, t, w, 3), "topology": (n, t, a, m), "heard": (n, t, a),
+                "comm_pos": (n, t, a, 2), "comm_dir": (n, t, a), "pos": (n, 2),
+                "view_dir": (n,)}
+        for name, shape in want.items():
+            got = tuple(getattr(obs, name).shape[1:])
+            if got != shape:
+                raise ValueError(f"observation {name} has shape [B, {', '.join(map(str, got))}]"
+                                 f" but this policy was trained for [B, "
+                                 f"{', '.join(map(str, shape))}] (A={a}, T={t}, W={w}, M={m})")
+        if any(not 0 <= ag < a for ag in agents):
+            raise ValueError(f"agent indices {list(agents)} outside [0, {a})")
+
+    def team_of(self, agent: int) -> int:
+        return 1 if self.spec.is_adversary[agent] else 0
+
+    @torch.no_grad()
+    def act(self, obs, deterministic: bool = True, agents: Optional[Sequence[int]] = None,
+            vc_random_prob: float = 0.0, generator: Optional[torch.Generator] = None,
+            return_info: bool = False):
+        """Observation (A axis = ``agents``, default all) -> action [B, A', 2] (theta abs rad, s m).
+
+        deterministic=False adds Gaussian noise of std ``self.noise_std`` (DDPG family) or
+        samples the Gaussian policy (MARL-TRANS), and for vc takes a random candidate with
+        probability ``vc_random_prob``. return_info adds a dict with theta_rel, bins, u.
+        """
+        a_obs = obs.pos.shape[1]
+        agents = list(range(a_obs)) if agents is None else list(agents)
+        self.check_obs(obs, agents)
+        scan_in, state, comm = obs_vectors(obs, agents, self.spec.n_agents)
+        b = scan_in.shape[0]
+        dev = scan_in.device
+        theta_rel = torch.zeros(b, a_obs, device=dev)
+        s = torch.zeros(b, a_obs, device=dev)
+        bins = torch.full((b, a_obs), -1, dtype=torch.long, device=dev)
+        u_all = torch.zeros(b, a_obs, 2, device=dev)
+        logp = torch.zeros(b, a_obs, device=dev)
+        value = torch.zeros(b, a_obs, device=dev)
+        rnn_in: Dict[int, Tuple[torch.Tensor, torch.Tensor]] = {}
+        for ti, team in enumerate(self.teams):
+            sel = [k for k, ag in enumerate(agents) if self.team_of(ag) == ti]
+            if not sel:
+                continue
+            # R-MADDPG with the full observation: run this team's LSTM over all agents (the
+            # centralised critic needs everyone's state); the actor reads its own rows.
+            rows = list(range(a_obs)) if (team.lstm is not None and len(agents) ==
+                                          self.spec.n_agents) else sel
+            prev = self.rnn.get(ti)
+            if team.lstm is not None and (prev is None or prev[0].shape[:2] != (b, len(rows))):
+                zero = scan_in.new_zeros(b, len(rows), team.lstm.hidden_size)
+                prev = (zero, zero)
+            if prev is not None:
+                rnn_in[ti] = prev
+            x, new = team.features(scan_in[:, rows], state[:, rows], comm[:, rows], prev)
+            if new is not None:
+                self.rnn[ti] = new
+            pos_in_rows = [rows.index(k) for k in sel]
+            x = x[:, pos_in_rows]
+            ag_idx = [agents[k] for k in sel]
+            md = self.max_dist[ag_idx]
+            th = None
+            if team.method == "vc":
+                st, cm = state[:, sel], comm[:, sel]
+                hist = torch.cat([st, cm], -1).reshape(b * len(sel), -1)
+                hist_g = g_history(st, cm, ag_idx, self.spec.history, self.spec.n_agents)
+                k_best = search(team.f, team.g, hist, hist_g.reshape(b * len(sel), -1))
+                k_best = k_best.reshape(b, len(sel))
+                if not deterministic and vc_random_prob > 0:
+                    rnd = torch.rand(b, len(sel), generator=generator, device=dev)
+                    k_rand = torch.randint(0, self.cfg.n_directions, (b, len(sel)),
+                                           generator=generator, device=dev)
+                    k_best = torch.where(rnd < vc_random_prob, k_rand, k_best)
+                bins[:, sel] = k_best
+                th = self.angles[k_best]
+            mean = team.actor(team.actor_input(x, th))
+            if team.algo == "marl_trans":
+                std = team.log_std.exp()
+                pre = mean if deterministic else mean + std * torch.randn(
+                    mean.shape, generator=generator, device=dev)
+                logp[:, sel] = (-((pre - mean) ** 2) / (2 * std ** 2) - team.log_std
+                                - 0.5 * math.log(2 * math.pi)).sum(-1)
+                value[:, sel] = team.critic(team.actor_input(x, th)).squeeze(-1)
+                u = pre.clamp(-1, 1)
+            else:
+                u = torch.tanh(mean)
+                if not deterministic and self.noise_std > 0:
+                    u = u + self.noise_std * torch.randn(u.shape, generator=generator,
+                                                         device=dev)
+                    if team.method == "base":
+                        u = torch.cat([wrap(math.pi * u[..., :1]) / math.pi,
+                                       u[..., 1:].clamp(-1, 1)], -1)
+                    else:
+                        u = u.clamp(-1, 1)
+                pre = u
+            tr, sd = squash(u, team.method, md, th)
+            theta_rel[:, sel], s[:, sel] = tr, sd
+            u_all[:, sel, :team.n_act] = pre
+        action = torch.stack([wrap(obs.view_dir + theta_rel), s], -1)
+        if return_info:
+            return action, {"theta_rel": theta_rel, "s": s, "bins": bins, "u": u_all,
+                            "logp": logp, "value": value, "rnn_in": rnn_in}
+        return action

@@ -1,0 +1,88 @@
+"""Replay buffer of batched env steps, stored row by row (one row = B envs at one step).
+
+The next observation of row i is row i+1 of the same env, so observations are stored once
+(not as obs / next-obs pairs). That is valid because the envs are reset together after
+``done`` and terminal transitions do not bootstrap: the row after a terminal one holds the
+reset observation, which is only used as "next" where done is False. Scans are stored as
+uint8 (the palette is multiples of 51/255, exact); topology and heard as bool.
+
+Per row: the Observation fields, the taken action relative to the view direction
+(theta_rel rad, s m), the candidate index (vc, else -1), reward [B, A], the previous step's
+reward (NaN at the first step of an episode: no r^t for eq. 5), done [B], and for R-MADDPG
+the LSTM input state per team (float16).
+"""
+from __future__ import annotations
+
+from typing import Dict, Optional
+
+import torch
+
+OBS_FIELDS = ("scans", "pos", "view_dir", "self_topology", "topology", "heard", "comm_pos",
+              "comm_dir")
+_DTYPES = {"scans": torch.uint8, "self_topology": torch.bool, "topology": torch.bool,
+           "heard": torch.bool}
+
+
+class ReplayBuffer:
+    def __init__(self, capacity_transitions: int, num_envs: int,
+                 generator: Optional[torch.Generator] = None) -> None:
+        self.rows = max(4, capacity_transitions // num_envs)
+        self.num_envs = num_envs
+        self.data: Dict[str, torch.Tensor] = {}
+        self.ptr = 0
+        self.size = 0
+        self.gen = generator
+
+    def _alloc(self, name: str, value: torch.Tensor, dtype=None) -> None:
+        dtype = dtype or _DTYPES.get(name, value.dtype if value.dtype != torch.float64
+                                     else torch.float32)
+        self.data[name] = torch.zeros(self.rows, *value.shape, dtype=dtype)
+
+    def add(self, obs, theta_rel, s, bins, reward, prev_reward, done,
+            rnn: Optional[Dict[int, tuple]] = None, **extra) -> None:
+        row = {f: getattr(obs, f) for f in OBS_FIELDS}
+        row["scans"] = torch.round(row["scans"] * 255.0)
+        row.update(theta_rel=theta_rel, s=s, bins=bins, reward=reward,
+                   prev_reward=prev_reward, done=done, **extra)
+        for ti, (h, c) in (rnn or {}).items():
+            row[f"h{ti}"], row[f"c{ti}"] = h, c
+        for k, v in row.items():
+            if k not in self.data:
+                dtype = torch.float16 if k[0] in "hc" and k[1:].isdigit() else None
+                self._alloc(k, v, dtype)
+            self.data[k][self.ptr] = v.detach().to(self.data[k].dtype)
+        self.ptr = (self.ptr + 1) % self.rows
+        self.size = min(self.size + 1, self.rows)
+
+    def can_sample(self) -> bool:
+        return self.size >= 2
+
+    def sample_index(self, n: int):
+        """(row [n], env [n], next_row [n]) of transitions whose next row exists."""
+        # valid rows: all written rows except the newest one
+        k = torch.randint(0, self.size - 1, (n,), generator=self.gen)
+        oldest = (self.ptr - self.size) % self.rows
+        row = (oldest + k) % self.rows
+        env = torch.randint(0, self.num_envs, (n,), generator=self.gen)
+        return row, env, (row + 1) % self.rows
+
+    def get(self, name: str, row: torch.Tensor, env: torch.Tensor) -> torch.Tensor:
+        v = self.data[name][row, env]
+        if name == "scans":
+            return v.float() / 255.0
+        if v.dtype in (torch.bool, torch.float16):
+            return v.float()
+        return v
+
+    def last_rows(self, n: int) -> torch.Tensor:
+        """Indices of the n newest rows, oldest first."""
+        return (self.ptr - n + torch.arange(n)) % self.rows
+
+    def obs(self, row, env):
+        """The Observation-like namespace of the sampled rows (batch = n)."""
+        return _Obs(**{f: self.get(f, row, env) for f in OBS_FIELDS})
+
+
+class _Obs:
+    def __init__(self, **kw) -> None:
+        self.__dict__.update(kw)

@@ -1,0 +1,186 @@
+"""Train one configuration (CleanRL style: a dataclass of arguments, one linear main loop).
+
+    python -m owc_policy.learning.train --task simple_spread --algo maddpg --comm owc \
+        --method vc --steps 200000 --seed 0            # console script: owc-train
+
+Writes runs/<name>/: metrics.csv (one row every ``log_every`` env steps), checkpoint/
+(weights + full config JSON + format version + learner state, every ``save_every`` steps and
+at the end), summary.json (final figures of a 1000-episode evaluation unless
+``--final-eval-episodes 0``). ``--resume`` continues runs/<name>/checkpoint (weights,
+targets, optimisers, counters, RNG states; the replay buffer is not saved -- it refills for
+``learning_starts`` steps before updates resume).
+
+"Steps" = env transitions summed over the batch of envs (see config.py).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from pathlib import Path
+from typing import Dict, List, Optional
+
+import torch
+from tqdm import tqdm
+
+from . import checkpoint as ckpt
+from .config import TrainConfig
+from .evaluate import env_config, evaluate
+from .features import EnvSpec
+from .learners import make_learner
+from .policy import Policy, wrap
+
+
+def log_columns(cfg: TrainConfig, n_teams: int) -> List[str]:
+    cols = ["env_steps", "episodes", "wall_s", "steps_per_s", "ep_return", "success", "noise"]
+    for ti in range(n_teams):
+        keys = ["policy_loss", "value_loss"] if cfg.algo == "marl_trans" else \
+            ["critic_loss", "actor_loss", "q"]
+        if cfg.team_method(ti == 1) == "vc":
+            keys += ["f_loss", "g_loss"]
+        cols += [f"{k}{ti}" for k in keys]
+    return cols
+
+
+def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 1000) -> Dict:
+    from owc_sim.core import make_env
+    torch.set_num_threads(1)
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed + 1)
+    run_dir = Path(cfg.runs_dir) / cfg.run_name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    env = make_env(env_config(cfg, cfg.num_envs, cfg.seed))
+    spec = EnvSpec.from_env(env)
+    policy = Policy(cfg, spec)
+    learner = make_learner(cfg, spec, policy, gen)
+    b = cfg.num_envs
+    good = ~env.is_adversary
+    env_steps = iteration = episodes = 0
+    wall0 = 0.0
+    if resume and (run_dir / "checkpoint" / ckpt.FILE).exists():
+        _, _, loaded, blob = ckpt.load(run_dir / "checkpoint", expected_cfg=cfg,
+                                       expected_spec=spec)
+        policy.load_state_dict(loaded.state_dict())
+        learner.load_state_dict(blob["learner"])
+        pr = blob["progress"]
+        env_steps, iteration, episodes = pr["env_steps"], pr["iteration"], pr["episodes"]
+        wall0 = pr.get("wall_s", 0.0)
+        torch.set_rng_state(pr["torch_rng"])
+        gen.set_state(pr["gen_rng"])
+        env.generator.set_state(pr["env_rng"])
+        cfg.learning_starts = env_steps + min(cfg.learning_starts, 4 * cfg.batch_size)
+    cols = log_columns(cfg, len(policy.teams))
+    csv_path = run_dir / "metrics.csv"
+    new_file = not (resume and csv_path.exists())
+    fh = open(csv_path, "w" if new_file else "a", newline="")
+    writer = csv.DictWriter(fh, fieldnames=cols)
+    if new_file:
+        writer.writeheader()
+    (run_dir / "config.json").write_text(json.dumps(json.loads(cfg.to_json()), indent=2))
+
+    def progress() -> dict:
+        return {"env_steps": env_steps, "iteration": iteration, "episodes": episodes,
+                "wall_s": wall0 + time.time() - t0, "torch_rng": torch.get_rng_state(),
+                "gen_rng": gen.get_state(), "env_rng": env.generator.get_state()}
+
+    t0 = time.time()
+    obs = env.reset()
+    policy.reset()
+    prev_reward = torch.full((b, spec.n_agents), float("nan"))
+    ep_ret = torch.zeros(b)
+    recent_ret: List[float] = []
+    recent_succ: List[float] = []
+    losses: Dict[str, List[float]] = {}
+    off_policy = cfg.algo != "marl_trans"
+    next_log = (env_steps // cfg.log_every + 1) * cfg.log_every
+    next_save = (env_steps // cfg.save_every + 1) * cfg.save_every
+    bar = tqdm(total=cfg.steps, initial=env_steps, disable=not cfg.progress, unit="step",
+               desc=cfg.run_name, mininterval=2.0)
+    while env_steps < cfg.steps:
+        frac = min(1.0, env_steps / max(1, cfg.steps))
+        policy.noise_std = cfg.expl_noise + frac * (cfg.expl_noise_final - cfg.expl_noise)
+        action, info = policy.act(obs, deterministic=False, vc_random_prob=cfg.vc_random_prob,
+                                  generator=gen, return_info=True)
+        if off_policy and env_steps < cfg.learning_starts:  # uniform random warm-up
+            md = policy.max_dist
+            k = torch.randint(0, cfg.n_directions, (b, spec.n_agents), generator=gen)
+            th_u = (torch.rand(b, spec.n_agents, generator=gen) * 2 - 1) * math.pi
+            for ti, team in enumerate(policy.teams):
+                sel = team.agents
+                if team.method == "vc":
+                    info["bins"][:, sel] = k[:, sel]
+                    info["theta_rel"][:, sel] = policy.angles[k[:, sel]]
+                else:
+                    info["theta_rel"][:, sel] = th_u[:, sel]
+            info["s"] = torch.rand(b, spec.n_agents, generator=gen) * md
+            action = torch.stack([wrap(obs.view_dir + info["theta_rel"]), info["s"]], -1)
+        next_obs, reward, done, env_info = env.step(action)
+        learner.record(obs, info, reward, prev_reward, done)
+        prev_reward = reward
+        env_steps += b
+        iteration += 1
+        ep_ret += reward[:, good].mean(-1)
+        upd = learner.on_step(iteration, env_steps)
+        for k2, v in (upd or {}).items():
+            losses.setdefault(k2, []).append(v)
+        if bool(done.any()):
+            assert bool(done.all()), "envs are stepped in lockstep and reset together"
+            episodes += b
+            recent_ret.append(float(ep_ret.mean()))
+            recent_succ.append(float(env_info["success"].float().mean()))
+            obs = env.reset()
+            policy.reset()
+            prev_reward = torch.full_like(prev_reward, float("nan"))
+            ep_ret.zero_()
+        else:
+            obs = next_obs
+        bar.update(b)
+        if env_steps >= next_log or env_steps >= cfg.steps:
+            next_log += cfg.log_every
+            wall = wall0 + time.time() - t0
+            row = {"env_steps": env_steps, "episodes": episodes, "wall_s": round(wall, 2),
+                   "steps_per_s": round(env_steps / max(wall, 1e-6), 1),
+                   "ep_return": _mean(recent_ret[-10:]), "success": _mean(recent_succ[-10:]),
+                   "noise": round(policy.noise_std, 4)}
+            for c in cols[7:]:
+                row[c] = _mean(losses.get(c, []))
+            writer.writerow(row)
+            fh.flush()
+            losses = {}
+            bar.set_postfix(ret=row["ep_return"], succ=row["success"])
+        if env_steps >= next_save and env_steps < cfg.steps:
+            next_save += cfg.save_every
+            ckpt.save(run_dir / "checkpoint", cfg, spec, policy, learner, progress())
+    bar.close()
+    fh.close()
+    wall = wall0 + time.time() - t0
+    ckpt.save(run_dir / "checkpoint", cfg, spec, policy, learner, progress())
+    summary = {"run": cfg.run_name, "env_steps": env_steps, "episodes": episodes,
+               "train_wall_s": wall, "updates": learner.n_updates}
+    if final_eval_episodes > 0:
+        summary["eval"] = evaluate(policy, cfg, final_eval_episodes, seed=10_000 + cfg.seed)
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _mean(xs) -> float:
+    xs = [x for x in xs if x == x]
+    return round(sum(xs) / len(xs), 5) if xs else float("nan")
+
+
+def main(argv: Optional[List[str]] = None) -> Dict:
+    from .cli import parse
+
+    def extra(p):
+        p.add_argument("--resume", action="store_true", help="continue runs/<name>/checkpoint")
+        p.add_argument("--final-eval-episodes", type=int, default=1000,
+                       help="episodes of the evaluation written to summary.json (0 = none)")
+    cfg, ns = parse(TrainConfig, argv, "Train an owc policy", extra)
+    summary = train(cfg, resume=ns.resume, final_eval_episodes=ns.final_eval_episodes)
+    print(json.dumps(summary, sort_keys=True))
+    return summary
+
+
+if __name__ == "__main__":
+    main()

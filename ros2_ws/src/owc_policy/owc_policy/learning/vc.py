@@ -1,0 +1,84 @@
+"""Visual coordination (Sec. III-C, Algorithm 2): f / g losses and the N_D-direction search.
+
+Candidates are relative to the current view direction: theta_k = -pi + 2 pi k / N_D, so
+k = N_D / 2 keeps looking straight ahead; the env gets view_dir + theta_k (absolute).
+
+Search (one batched pass for all agents and all 36 candidates):
+1. f gives S-hat^{t+1} for every candidate at once ([N, N_D, M] probabilities).
+2. Topological information is binary (Sec. III-B), so S-hat is binarised at 0.5 and g scores
+   each *distinct* (agent, S-hat) pair once; candidates with the same prediction share a score.
+   This is what makes a 10K-episode evaluation with the paper-size g affordable on a CPU.
+3. theta = argmax_k g; ties (the ~FOV-wide arc of angles that predict the same view) go to the
+   candidate whose binarised prediction f is most sure of (the centre of that arc: facing the
+   entity), via a 1e-3 x mean log-likelihood tie-break term that never reorders distinct g
+   values by more than 1e-3.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+from .networks import FNet, GNet
+
+TIE_BREAK = 1e-3
+
+
+def candidate_angles(n_directions: int, device=None) -> torch.Tensor:
+    """[N_D] relative angles (rad) in [-pi, pi)."""
+    k = torch.arange(n_directions, device=device, dtype=torch.float32)
+    return -math.pi + 2 * math.pi * k / n_directions
+
+
+def angle_to_bin(theta_rel: torch.Tensor, n_directions: int) -> torch.Tensor:
+    """Nearest candidate index of relative angles (rad)."""
+    k = torch.round((theta_rel + math.pi) * n_directions / (2 * math.pi)).long()
+    return torch.remainder(k, n_directions)
+
+
+def f_loss(f: FNet, hist: torch.Tensor, bins: torch.Tensor, s_next: torch.Tensor,
+           mask: torch.Tensor) -> torch.Tensor:
+    """Eq. 3: MSE between S^{t+1} and S-hat^{t+1} = sigmoid(f(hist, theta_taken)).
+    hist [N, D], bins [N] long, s_next [N, M] in {0, 1}, mask [N] bool."""
+    logits = f(hist)                                                   # [N, K, M]
+    pred = torch.sigmoid(logits.gather(1, bins[:, None, None].expand(-1, 1, logits.shape[-1])))
+    err = ((pred[:, 0] - s_next) ** 2).sum(-1)
+    w = mask.float()
+    return (err * w).sum() / w.sum().clamp_min(1.0)
+
+
+def g_loss(g: GNet, hist_g: torch.Tensor, s_next: torch.Tensor, y: torch.Tensor,
+           mask: torch.Tensor) -> torch.Tensor:
+    """Eq. 5: BCE of g(V with the own row replaced by S^{t+1}) against y = [dr exceeded].
+    The true next self topology (binary) is used as S-hat here (teacher forcing); at execution
+    the binarised f prediction lives in the same {0, 1} domain."""
+    logit = g(hist_g, s_next)
+    err = F.binary_cross_entropy_with_logits(logit, y.float(), reduction="none")
+    w = mask.float()
+    return (err * w).sum() / w.sum().clamp_min(1.0)
+
+
+@torch.no_grad()
+def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_scores=False):
+    """Algorithm 2 for N agents: hist / hist_g [N, D] -> best candidate index [N] (long).
+    With return_scores also the per-candidate g probabilities [N, N_D]."""
+    n = hist.shape[0]
+    p = torch.sigmoid(f(hist))                                         # [N, K, M]
+    k, m = p.shape[1], p.shape[2]
+    bits = p > 0.5
+    if n == 0:
+        idx = torch.zeros(0, dtype=torch.long, device=hist.device)
+        return (idx, p.new_zeros(0, k)) if return_scores else idx
+    weights = (2 ** torch.arange(m, device=hist.device, dtype=torch.long))
+    code = (bits.long() * weights).sum(-1)                             # [N, K]
+    key = torch.arange(n, device=hist.device)[:, None] * (2 ** m) + code
+    uniq, inv = torch.unique(key.reshape(-1), return_inverse=True)
+    rows = torch.div(uniq, 2 ** m, rounding_mode="floor")
+    pat = ((torch.remainder(uniq, 2 ** m)[:, None] // weights) % 2).float()  # [U, M]
+    first = g.first_hist(hist_g)                                       # [N, H]
+    q_u = torch.sigmoid(g.from_first(first[rows], pat))                # [U]
+    q = q_u[inv].reshape(n, k)
+    conf = torch.log(torch.where(bits, p, 1 - p).clamp_min(1e-6)).mean(-1)  # [N, K] <= 0
+    best = torch.argmax(q + TIE_BREAK * conf / (1.0 + conf.abs().max()), dim=1)
+    return (best, q) if return_scores else best
