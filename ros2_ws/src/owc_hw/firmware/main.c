@@ -156,9 +156,11 @@ int main(void)
         serial_poll(on_packet);
         if (optical_rx_pending())
             forward_rx_frame();
-        if (optical_slot_started())
-            on_slot_start();
-        check_deadman();
+        if (optical_ms_elapsed()) {            /* slot and dead-man work once a ms, not a tick */
+            if (optical_slot_started())
+                on_slot_start();
+            check_deadman();
+        }
         idle();
     }
 }

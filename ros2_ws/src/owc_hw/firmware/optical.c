@@ -25,7 +25,7 @@ static uint8_t tx_bit, tx_half, tx_tick;
 static volatile uint32_t millis_count;
 static uint8_t ms_tick;
 static volatile uint16_t slot_phase, slot_cycle_ms = 200, slot_start_ms = 0;
-static volatile uint8_t slot_flag;
+static volatile uint8_t slot_flag, ms_flag;
 /* Rx: double buffer, ISR fills rx_buf[rx_w], main reads rx_buf[rx_w ^ 1] when rx_ready */
 static uint8_t rx_buf[2][RX_BUF];
 static uint8_t rx_w, rx_n, rx_need, rx_state, rx_half, rx_have_half, rx_byte, rx_bits;
@@ -150,6 +150,7 @@ static inline void time_step(void)
         return;
     ms_tick = 0;
     millis_count++;
+    ms_flag = 1;
     if (++slot_phase >= slot_cycle_ms)
         slot_phase = 0;
     if (slot_phase == slot_start_ms)
@@ -174,6 +175,13 @@ ISR(TIMER1_COMPA_vect)
 }
 
 uint8_t optical_rx_pending(void) { return rx_ready; }
+
+uint8_t optical_ms_elapsed(void)
+{
+    uint8_t f = ms_flag;                        /* single byte: atomic on AVR */
+    ms_flag = 0;
+    return f;
+}
 
 uint8_t optical_rx_take(uint8_t *payload)
 {

@@ -11,6 +11,8 @@ typedef struct {
 
 void optical_init(void);
 uint32_t optical_millis(void);
+/* 1 if a millisecond tick passed since the last call (then cleared). */
+uint8_t optical_ms_elapsed(void);
 
 /* Start sending one frame with this payload (1..MAX_PAYLOAD bytes); 0 if Tx busy or bad len. */
 uint8_t optical_tx_start(const uint8_t *payload, uint8_t len);

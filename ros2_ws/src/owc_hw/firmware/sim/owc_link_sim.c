@@ -35,7 +35,7 @@
 
 #define F_CPU 16000000u
 #define QUANTUM 64u                 /* cycles per lock-step round: 4 us, << one 250 us chip */
-#define POLL_CYCLES 16000u          /* host I/O and throttle every simulated ms */
+#define POLL_CYCLES 32000u          /* host I/O and throttle every 2 simulated ms */
 #define NEV 8192u                  /* holds an injected frame: <= 1 edge a chip */
 #define FIFO 4096u
 
