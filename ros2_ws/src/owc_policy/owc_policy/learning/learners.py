@@ -85,7 +85,7 @@ class FGTrainer:
             opt.zero_grad()
             (lf + lg).backward()
             opt.step()
-            out[f"f_loss{ti}"], out[f"g_loss{ti}"] = float(lf), float(lg)
+            out[f"f_loss{ti}"], out[f"g_loss{ti}"] = lf.item(), lg.item()
         return out
 
 
@@ -203,8 +203,8 @@ class OffPolicyLearner:
             nn.utils.clip_grad_norm_(_params(team.actor), cfg.grad_clip)
             self.actor_opts[ti].step()
             team.critic.zero_grad(set_to_none=True)
-            out[f"critic_loss{ti}"], out[f"actor_loss{ti}"] = float(lc), float(la)
-            out[f"q{ti}"] = float(q.mean())
+            out[f"critic_loss{ti}"], out[f"actor_loss{ti}"] = lc.item(), la.item()
+            out[f"q{ti}"] = q.mean().item()
         soft_update(self.target, self.policy, cfg.tau)
         out.update(self.fg.update(buf))
         self.n_updates += 1
@@ -310,7 +310,7 @@ class PPOLearner:
                     nn.utils.clip_grad_norm_(_params(team.encoder, team.attn, team.actor,
                                                      team.critic, team.log_std), 0.5)
                     opt.step()
-            out[f"policy_loss{ti}"], out[f"value_loss{ti}"] = float(lp), float(lv)
+            out[f"policy_loss{ti}"], out[f"value_loss{ti}"] = lp.item(), lv.item()
         self.n_updates += 1
         return out
 

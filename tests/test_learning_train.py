@@ -1,0 +1,82 @@
+"""owc_policy.learning: few-hundred-step smoke training of every algorithm on the real env,
+seeded reproducibility, resume, evaluate, and the CLI entry points."""
+import json
+
+import pytest
+import torch
+
+from owc_policy.learning import checkpoint as ckpt
+from owc_policy.learning.config import TrainConfig
+from owc_policy.learning.evaluate import evaluate
+from owc_policy.learning.evaluate import main as eval_main
+from owc_policy.learning.train import main as train_main
+from owc_policy.learning.train import train
+
+TINY = dict(mlp_hidden=32, fg_hidden=32, lstm_hidden=32, conv_filters=8, num_envs=8,
+            steps=320, learning_starts=80, batch_size=32, fg_batch_size=32, ppo_minibatch=64,
+            ppo_epochs=1, log_every=80, save_every=160, progress=False, buffer_size=2000)
+
+
+def tiny(tmp_path, **kw):
+    return TrainConfig(runs_dir=str(tmp_path), **{**TINY, **kw})
+
+
+@pytest.mark.parametrize("algo", ["maddpg", "ddpg", "rmaddpg", "marl_trans"])
+def test_smoke_training_every_algorithm(tmp_path, algo):
+    cfg = tiny(tmp_path, algo=algo)
+    out = train(cfg, final_eval_episodes=16)
+    assert out["env_steps"] == 320 and out["updates"] > 0
+    assert 0.0 <= out["eval"]["success_rate"] <= 100.0
+    rows = (tmp_path / cfg.run_name / "metrics.csv").read_text().splitlines()
+    assert len(rows) == 1 + 4 and "f_loss0" in rows[0]
+    pol = ckpt.load_policy(tmp_path / cfg.run_name / "checkpoint")
+    assert pol.cfg.algo == algo
+
+
+@pytest.mark.parametrize("task", ["predator_prey", "keep_away"])
+def test_smoke_adversarial_cases(tmp_path, task):
+    both = train(tiny(tmp_path, task=task, steps=160), final_eval_episodes=8)
+    adv_only = train(tiny(tmp_path, task=task, steps=160, method="base", adv_method="vc"),
+                     final_eval_episodes=8)
+    assert both["updates"] > 0 and adv_only["updates"] > 0
+    pol = ckpt.load_policy(tmp_path / f"{task}_maddpg_owc_base_advvc_s0" / "checkpoint")
+    assert [t.method for t in pol.teams] == ["base", "vc"]
+
+
+def test_same_seed_same_numbers(tmp_path):
+    a = train(tiny(tmp_path / "a", steps=240), final_eval_episodes=16)
+    b = train(tiny(tmp_path / "b", steps=240), final_eval_episodes=16)
+    c = train(tiny(tmp_path / "c", steps=240, seed=1), final_eval_episodes=16)
+    name = tiny(tmp_path).run_name
+    csv_a = (tmp_path / "a" / name / "metrics.csv").read_text()
+    assert csv_a.split("\n", 1)[1].replace(",", "") != ""
+    strip = lambda s: [r.split(",")[:2] + r.split(",")[4:] for r in s.splitlines()]  # no times
+    assert strip(csv_a) == strip((tmp_path / "b" / name / "metrics.csv").read_text())
+    assert a["eval"]["mean_reward"] == b["eval"]["mean_reward"]
+    assert c["eval"]["mean_reward"] != a["eval"]["mean_reward"]
+
+
+def test_resume_continues(tmp_path):
+    cfg = tiny(tmp_path, steps=160)
+    train(cfg, final_eval_episodes=0)
+    cfg2 = tiny(tmp_path, steps=320)
+    out = train(cfg2, resume=True, final_eval_episodes=0)
+    assert out["env_steps"] == 320
+    blob = ckpt.read(tmp_path / cfg.run_name / "checkpoint")
+    assert blob["progress"]["env_steps"] == 320
+    with pytest.raises(ckpt.CheckpointError, match="mlp_hidden"):
+        train(tiny(tmp_path, steps=480, mlp_hidden=16), resume=True, final_eval_episodes=0)
+
+
+def test_cli_train_and_eval(tmp_path, capsys):
+    args = ["--steps", "160", "--num-envs", "8", "--learning-starts", "80", "--batch-size",
+            "32", "--mlp-hidden", "32", "--fg-hidden", "32", "--conv-filters", "8",
+            "--runs-dir", str(tmp_path), "--progress", "false", "--name", "cli",
+            "--final-eval-episodes", "0", "--comm", "full", "--method", "base"]
+    train_main(args)
+    res = eval_main(["--checkpoint", str(tmp_path / "cli" / "checkpoint"), "--episodes", "30",
+                     "--batch-size", "16", "--progress", "false"])
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert json.loads(last)["episodes"] == 30 == res["episodes"]
+    assert {"success_rate", "ci95", "mean_reward", "arrival_10", "arrival_20"} <= set(res)
+    assert res["comm"] == "full" and res["method"] == "base"
