@@ -24,7 +24,9 @@ for dist in md.distributions():
     name = dist.metadata["Name"]
     if name.lower() in {"pip"}:
         continue
-    pins.add(f"{name}=={dist.version}")
+    # the local CPU wheel reports 2.13.0+cpu; pin the public version, which pip maps to it
+    version = dist.version.split("+")[0] if name.lower() == "torch" else dist.version
+    pins.add(f"{name}=={version}")
 print("\n".join(sorted(pins, key=str.lower)))
 PY
 } > requirements.lock
