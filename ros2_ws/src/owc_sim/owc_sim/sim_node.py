@@ -1,0 +1,260 @@
+"""Sim node: one env of the core world as the robots' bodies, cameras and the light between them.
+
+Publishes per robot ``robotK/pose``, ``robotK/camera/image`` (rgb8, every row the line scan),
+``robotK/owc/light_in``; subscribes ``robotK/cmd`` and ``robotK/owc/light_out``; publishes
+``episode``; serves ``reset_world``. Modes (docs/GRAPH.md): lockstep steps once every active
+robot has commanded the current tick and delivers each tick's optical round once every active
+transmitter has sent; realtime steps at ``rate_hz`` on the latest commands and passes light on
+as it comes. The logic is in owc_sim.twin (pure); this file only converts messages.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .node_params import Finished, check_choice, check_range, declare, run_node
+
+
+@dataclass
+class SimParams:
+    task: str = "simple_spread"
+    n_agents: int = 3                  # good agents (the task adds its adversary)
+    comm: str = "owc"                  # full | owc | none: what the optical channel delivers
+    fov_deg: float = 100.0
+    rx_fov_deg: float = 0.0            # OWC receiver FOV, deg; 0 = camera FOV
+    scan_width: int = 64
+    max_steps: int = 20
+    history: int = 3
+    mode: str = "lockstep"             # lockstep | realtime
+    rate_hz: float = 10.0              # realtime step rate; lockstep: sim time per tick 1/rate
+    seed: int = 12345                  # placements: block k of episodes uses seed + k
+    block: int = 20                    # episodes per placement block (= evaluate batch size)
+    episodes: int = 0                  # stop (exit 0) after this many episodes; 0 = never
+    image_height: int = 8              # rows of camera/image
+    channel_ber: float = 0.0           # chip flip probability on the optical channel
+    channel_seed: int = 0
+    n_slots: int = 0                   # TDMA slots per round; 0 = one per robot
+    resend_s: float = 0.5              # lockstep: republish a stalled tick after this
+    cmd_timeout_s: float = 5.0         # lockstep: a silent robot is stopped after this
+    summary_path: str = ""             # JSON line per finished episode
+
+    def __post_init__(self) -> None:
+        check_choice("mode", self.mode, ("lockstep", "realtime"))
+        check_range("rate_hz", self.rate_hz, 0.0, low_open=True)
+        check_range("channel_ber", self.channel_ber, 0.0, 1.0)
+        for name in ("resend_s", "cmd_timeout_s"):
+            check_range(name, getattr(self, name), 0.0, low_open=True)
+        for name in ("image_height", "block"):
+            check_range(name, getattr(self, name), 1)
+        for name in ("episodes", "n_slots", "seed", "channel_seed"):
+            check_range(name, getattr(self, name), 0)
+        from .core import EnvConfig
+        self.env = EnvConfig(task=self.task, n_agents=self.n_agents, comm=self.comm,
+                             fov_deg=self.fov_deg, scan_width=self.scan_width,
+                             max_steps=self.max_steps, history=self.history,
+                             rx_fov_deg=self.rx_fov_deg or None)
+
+
+def make_node():
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from builtin_interfaces.msg import Time
+    from owc_msgs.msg import EpisodeStatus, MoveCommand, OpticalSignal, RobotPose
+    from owc_msgs.srv import ResetWorld
+    from sensor_msgs.msg import Image
+
+    from .image_codec import scan_to_rows
+    from .twin import Light, OpticalChannel, SimTwin, stamp_of, tick_of
+
+    class SimNode(Node):
+        def __init__(self) -> None:
+            super().__init__("sim")
+            p = self.p = declare(self, SimParams)
+            self.dt = 1.0 / p.rate_hz
+            self.twin = SimTwin(p.env, seed=p.seed, block=p.block)
+            n = self.n = self.twin.n
+            self.channel = OpticalChannel(n, p.n_slots or n, p.channel_ber, p.channel_seed)
+            qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+            ns = [f"robot{i}/" for i in range(n)]
+            self.pub_pose = [self.create_publisher(RobotPose, s + "pose", qos) for s in ns]
+            self.pub_img = [self.create_publisher(Image, s + "camera/image", qos) for s in ns]
+            self.pub_light = [self.create_publisher(OpticalSignal, s + "owc/light_in", qos)
+                              for s in ns]
+            self.pub_ep = self.create_publisher(EpisodeStatus, "episode", qos)
+            for i, s in enumerate(ns):
+                self.create_subscription(MoveCommand, s + "cmd",
+                                         lambda m, i=i: self.on_cmd(i, m), qos)
+                self.create_subscription(OpticalSignal, s + "owc/light_out",
+                                         lambda m, i=i: self.on_light(i, m), qos)
+            self.create_service(ResetWorld, "reset_world", self.on_reset)
+            self.Time, self.msgs = Time, (RobotPose, Image, OpticalSignal, EpisodeStatus)
+            self.scan_to_rows, self.Light, self.stamp_of, self.tick_of = (
+                scan_to_rows, Light, stamp_of, tick_of)
+            self.started = False          # every robot has commanded once (timeouts apply)
+            self.covered, self.summary = [], None
+            if p.summary_path:
+                self.summary = open(p.summary_path, "a")
+            self.publish(self.twin.reset())
+            period = self.dt if p.mode == "realtime" else 0.05
+            self.create_timer(period, self.on_timer)
+            self.get_logger().info(f"{p.task} x{n} robots, comm {p.comm}, {p.mode}")
+
+        # -- publishing ------------------------------------------------------------------
+        def stamp(self, tick: int):
+            sec, nsec = self.stamp_of(tick, self.dt)
+            return self.Time(sec=sec, nanosec=nsec)
+
+        def publish(self, st, repeat: bool = False) -> None:
+            RobotPose, Image, _, EpisodeStatus = self.msgs
+            self.published_at, stamp = time.monotonic(), self.stamp(st.tick)
+            if not repeat:
+                self.round_sent = None
+                self.covered = [] if st.step == 0 else self.covered
+                self.covered.append(st.covered_fraction)
+            ep = EpisodeStatus(task=self.p.task, episode=st.episode, step=st.step,
+                               max_steps=self.p.max_steps, done=st.done,
+                               reward=st.reward.tolist(),
+                               covered_fraction=st.covered_fraction, success=st.success,
+                               landmark_x=st.landmark_pos[:, 0].tolist(),
+                               landmark_y=st.landmark_pos[:, 1].tolist())
+            ep.header.stamp, ep.header.frame_id = stamp, "world"
+            self.pub_ep.publish(ep)
+            for i in range(self.n):
+                pose = RobotPose(robot_id=i, x=float(st.pos[i, 0]), y=float(st.pos[i, 1]),
+                                 heading=float(st.view_dir[i]),
+                                 view_direction=float(st.view_dir[i]), valid=True)
+                pose.header.stamp, pose.header.frame_id = stamp, "world"
+                self.pub_pose[i].publish(pose)
+                rows = self.scan_to_rows(st.scans[i], self.p.image_height)
+                img = Image(height=rows.shape[0], width=rows.shape[1], encoding="rgb8",
+                            is_bigendian=0, step=3 * rows.shape[1], data=rows.tobytes())
+                img.header.stamp, img.header.frame_id = stamp, f"robot{i}/camera"
+                self.pub_img[i].publish(img)
+
+        def send_round(self, lights) -> None:
+            OpticalSignal = self.msgs[2]
+            for i, seen in lights.items():
+                for lt in seen:
+                    m = OpticalSignal(robot_id=i, slot=lt.slot, chip_rate=float(lt.chip_rate),
+                                      n_chips=int(lt.chips.size), chips=lt.chips.tobytes())
+                    m.header.stamp = self.Time(sec=lt.stamp[0], nanosec=lt.stamp[1])
+                    self.pub_light[i].publish(m)
+
+        # -- inputs ----------------------------------------------------------------------
+        def on_cmd(self, i: int, m) -> None:
+            tick = self.tick_of(m.header.stamp.sec, m.header.stamp.nanosec, self.dt)
+            if self.p.mode == "realtime":
+                if not m.stop:
+                    self.twin.commands[i] = (m.theta, m.distance)
+                return
+            if self.twin.command(i, tick, m.theta, m.distance, m.stop):
+                self.started = self.started or len(self.twin.commands) == self.n
+                if self.round_sent is None:
+                    self.maybe_deliver()
+                self.maybe_step()
+
+        def on_light(self, i: int, m) -> None:
+            st = self.twin.state
+            tick = self.tick_of(m.header.stamp.sec, m.header.stamp.nanosec, self.dt)
+            if self.p.mode == "lockstep" and (tick != st.tick or self.round_sent is not None):
+                if tick == st.tick and self.round_sent is not None:
+                    self.send_round(self.round_sent)  # a resent beacon: someone missed it
+                return
+            chips = np.frombuffer(bytes(m.chips), np.uint8)[:m.n_chips]
+            self.channel.add(self.Light(i, int(m.slot), chips.copy(),
+                                        (m.header.stamp.sec, m.header.stamp.nanosec),
+                                        m.chip_rate))
+            self.maybe_deliver()
+
+        def maybe_deliver(self, force: bool = False) -> None:
+            st = self.twin.state
+            if self.p.mode == "lockstep" and (force or self.channel.complete(self.twin.active)):
+                self.round_sent = self.channel.deliver(st.heard, True, self.stamp_of(st.tick, self.dt))
+                self.send_round(self.round_sent)
+
+        def maybe_step(self) -> None:
+            if self.twin.all_commanded():
+                self.advance(self.twin.step())
+
+        def advance(self, st) -> None:
+            if st.done:
+                self.publish(st)
+                self.finish_episode(st)
+                if self.p.episodes and st.episode + 1 >= self.p.episodes:
+                    time.sleep(0.3)  # let the last messages leave before the process does
+                    raise Finished()
+                st = self.twin.reset()
+            self.publish(st)
+
+        def finish_episode(self, st) -> None:
+            c = self.covered
+            rec = {"episode": st.episode, "covered": c, "arrival_10": c[min(10, len(c) - 1)],
+                   "arrival_20": c[min(20, len(c) - 1)], "stopped": sorted(set(range(self.n)) - self.twin.active)}
+            if self.summary:
+                self.summary.write(json.dumps(rec) + "\n")
+                self.summary.flush()
+
+        def on_timer(self) -> None:
+            if self.p.mode == "realtime":
+                if self.channel.pending:
+                    st = self.twin.state
+                    self.send_round(self.channel.deliver(st.heard, False, self.stamp_of(st.tick, self.dt)))
+                return self.advance(self.twin.step())
+            waited = time.monotonic() - self.published_at
+            if self.started and waited > self.p.cmd_timeout_s:
+                if self.round_sent is None:       # silent transmitters: deliver without them
+                    self.twin.active &= set(self.channel.pending)
+                    self.maybe_deliver(force=True)
+                else:                             # silent robots stop; the others go on
+                    self.get_logger().warn(f"robots {self.twin.missing()} silent for "
+                                           f"{waited:.1f} s: stopped")
+                    self.twin.active -= set(self.twin.missing())
+                    self.maybe_step()
+                self.published_at = time.monotonic()
+            elif waited > self.p.resend_s and not self.started:
+                self.publish(self.twin.state, repeat=True)  # same tick again (start-up)
+                if self.round_sent is not None:
+                    self.send_round(self.round_sent)
+
+        def on_reset(self, req, res):
+            res.success, res.message, res.episode = self.reset_world(req)
+            return res
+
+        def reset_world(self, req):
+            n, tw = self.n, self.twin
+            m = len(tw.env.entity_names) - n
+            arrays = {"robot_x": n, "robot_y": n, "robot_view_direction": n,
+                      "landmark_x": m, "landmark_y": m}
+            for name, size in arrays.items():
+                if len(getattr(req, name)) not in (0, size):
+                    return False, f"{name} has {len(getattr(req, name))} entries: give {size} or none", 0
+            if req.seed >= 0:
+                pl = tw.random_placement(int(req.seed))
+            else:
+                pl = tw.placement(tw.episode + 1)
+            if len(req.robot_x):
+                pl.agent_pos = np.stack([req.robot_x, req.robot_y], -1).astype(np.float32)
+            if len(req.robot_view_direction):
+                pl.agent_dir = np.asarray(req.robot_view_direction, np.float32)
+            if len(req.landmark_x):
+                pl.landmark_pos = np.stack([req.landmark_x, req.landmark_y], -1).astype(np.float32)
+            self.channel.pending = {}
+            self.publish(tw.reset(pl))
+            return True, f"{n} robots, seed {req.seed}", tw.episode
+
+        def close(self) -> None:
+            if self.summary:
+                self.summary.close()
+
+    return SimNode()
+
+
+def main() -> None:
+    run_node(make_node, "sim_node")
+
+
+if __name__ == "__main__":
+    main()
