@@ -45,7 +45,7 @@ class Rig:
         self.b = McuLink(serial.Serial(str(tmp / "uartB"), 115200, timeout=0.02))
         self.cmd("start")  # power up only now, so the BOOT packets are not lost
         for link in (self.a, self.b):
-            boot, _ = link.wait_for(PacketType.BOOT, 2.0)
+            boot, _ = link.wait_for(PacketType.BOOT, 5.0)
             assert boot is not None and boot.body == b"\x01"  # power-on reset
 
     def cmd(self, line: str) -> str:
@@ -57,14 +57,20 @@ class Rig:
 
     def stats(self, link: McuLink):
         link.send(PacketType.GET_STATS)
-        pkt, _ = link.wait_for(PacketType.STATS, 1.0)
+        pkt, _ = link.wait_for(PacketType.STATS, 3.0)
         assert pkt is not None
         return parse_stats(pkt)
 
-    def collect(self, rx: McuLink, seconds: float, keepalive=()) -> list:
-        """RX_FRAMEs arriving at `rx` for `seconds`, pinging `keepalive` links every 0.5 s."""
+    def sim_s(self) -> float:
+        """Simulated seconds so far (asks the harness, not the MCUs: feeds no dead-man)."""
+        return float(self.cmd("stats").split("sim_s=")[1].split()[0])
+
+    def collect(self, rx: McuLink, seconds: float, keepalive=(), until: int | None = None) -> list:
+        """RX_FRAMEs arriving at `rx` for `seconds` of wall time (or until `until` frames came),
+        pinging `keepalive` links every 0.5 s. Frame counts are asserted with `until` and a
+        generous timeout, because on a loaded machine the simulation may lag real time."""
         frames, end, next_ping = [], time.monotonic() + seconds, 0.0
-        while time.monotonic() < end:
+        while time.monotonic() < end and (until is None or len(frames) < until):
             if time.monotonic() >= next_ping:
                 for k in keepalive:
                     k.ping()
@@ -73,6 +79,14 @@ class Rig:
             for k in keepalive:
                 if k is not rx:
                     k.poll()
+        return frames
+
+    def collect_sim(self, rx: McuLink, sim_seconds: float, keepalive=()) -> list:
+        """RX_FRAMEs at `rx` while `sim_seconds` of simulated time pass (lag-proof windows)."""
+        frames, end, deadline = [], self.sim_s() + sim_seconds, time.monotonic() + 30
+        while self.sim_s() < end:
+            assert time.monotonic() < deadline, "simulation stalled"
+            frames += self.collect(rx, 0.2, keepalive)
         return frames
 
     def close(self):
@@ -100,28 +114,28 @@ BEACON = encode_beacon(1, 42, 0.25, -0.1, 1.5, [1, 0, 0, 1, 1, 0])
 def test_beacon_crosses_only_while_channel_open(rig):
     t0 = time.monotonic()
     rig.a.tx_beacon(BEACON)
-    ack, _ = rig.a.wait_for(PacketType.ACK, 1.0)
+    ack, _ = rig.a.wait_for(PacketType.ACK, 3.0)
     assert ack is not None and ack.body == bytes([PacketType.TX_BEACON, 0])
-    first, _ = rig.b.wait_for(PacketType.RX_FRAME, 2.0)
+    first, _ = rig.b.wait_for(PacketType.RX_FRAME, 5.0)
     latency = time.monotonic() - t0
     assert first is not None, "no frame crossed A -> B"
     assert decode_beacon(parse_rx_frame(first).payload) == decode_beacon(BEACON)
     print(f"\nTX_BEACON -> RX_FRAME latency {latency * 1000:.0f} ms (includes up to one 200 ms slot)")
-    assert latency < 1.0
-    open_frames = rig.collect(rig.b, 1.0, keepalive=[rig.a])
-    assert len(open_frames) >= 3 and all(f.payload == BEACON for f in open_frames)
+    assert latency < 3.0  # wall time; on an idle machine ~0.1-0.3 s
+    open_frames = rig.collect(rig.b, 4.0, keepalive=[rig.a], until=4)
+    assert len(open_frames) == 4 and all(f.payload == BEACON for f in open_frames)
     # The firmware sends one frame at each slot start: 200 ms apart on the MCU clock.
     assert set(np.diff([f.t_ms for f in open_frames]).tolist()) <= {200}
 
     edges_before = rig.cmd("close")
-    closed = rig.collect(rig.b, 1.2, keepalive=[rig.a])
+    closed = rig.collect_sim(rig.b, 1.2, keepalive=[rig.a])
     edges_after = rig.cmd("stats")
     assert len(closed) <= 1, "frames crossed a closed channel"  # one may have been in flight
     assert int(edges_after.split("edges_a=")[1].split()[0]) > \
         int(edges_before.split("edges_a=")[1].split()[0]) + 500, "A stopped transmitting"
 
     rig.cmd("open")
-    assert len(rig.collect(rig.b, 0.8, keepalive=[rig.a])) >= 2
+    assert len(rig.collect(rig.b, 4.0, keepalive=[rig.a], until=2)) == 2
     st = rig.stats(rig.b)
     assert st.crc_errors == 0 and st.frames_ok >= 6
     print(f"B link stats: {st}")
@@ -134,8 +148,8 @@ def test_tdma_both_directions(rig):
     rig.a.tx_beacon(BEACON)
     rig.b.tx_beacon(beacon_b)
     got_a, got_b = [], []
-    end = time.monotonic() + 1.5
-    while time.monotonic() < end:
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and min(len(got_a), len(got_b)) < 4:
         got_a += [parse_rx_frame(p) for p in rig.a.poll() if p.type == PacketType.RX_FRAME]
         got_b += [parse_rx_frame(p) for p in rig.b.poll() if p.type == PacketType.RX_FRAME]
     assert len(got_a) >= 3 and len(got_b) >= 3
@@ -146,16 +160,16 @@ def test_tdma_both_directions(rig):
 
 def test_bad_requests_nacked_and_short_slot_skips(rig):
     rig.a.send(0x42)
-    nack, _ = rig.a.wait_for(PacketType.NACK, 1.0)
+    nack, _ = rig.a.wait_for(PacketType.NACK, 3.0)
     assert nack.body[0] == 0x42 and nack.body[2] == 3  # unknown type
     rig.a.send(PacketType.SET_SLOT, b"\x05\x02\x10\x00")  # index 5 of 2
-    nack, _ = rig.a.wait_for(PacketType.NACK, 1.0)
+    nack, _ = rig.a.wait_for(PacketType.NACK, 3.0)
     assert nack.body[2] == 2
     rig.a.set_slot(0, 1, 50)                   # 50 ms cannot hold an 88 ms frame
     rig.a.tx_beacon(BEACON)
-    assert rig.collect(rig.b, 0.6, keepalive=[rig.a]) == []
+    assert rig.collect_sim(rig.b, 0.6, keepalive=[rig.a]) == []
     st = rig.stats(rig.a)
-    assert st.tx_frames == 0 and st.tx_skipped >= 5
+    assert st.tx_frames == 0 and st.tx_skipped >= 10
 
 
 def test_garbage_on_serial_is_survived(rig):
@@ -166,29 +180,26 @@ def test_garbage_on_serial_is_survived(rig):
     time.sleep(0.6)
     rig.a.poll()                                # whatever garbage may have provoked
     rig.a.ping()
-    ack, _ = rig.a.wait_for(PacketType.ACK, 1.0)
+    ack, _ = rig.a.wait_for(PacketType.ACK, 3.0)
     assert ack is not None, "MCU stopped answering after garbage"
     st = rig.stats(rig.a)
     assert st.serial_errors > 0 and st.reset_flags == 1  # no watchdog reset happened
     rig.a.tx_beacon(BEACON)
-    frames = rig.collect(rig.b, 0.8, keepalive=[rig.a])
+    frames = rig.collect(rig.b, 4.0, keepalive=[rig.a], until=1)
     assert frames and frames[0].payload == BEACON
 
 
 def test_deadman_stops_tx_when_host_quiet(rig):
     rig.a.tx_beacon(BEACON)
-    assert len(rig.collect(rig.b, 1.0, keepalive=[rig.a])) >= 3
-    t_quiet = time.monotonic()
-    frames = rig.collect(rig.b, 3.0)           # host A sends nothing now
-    last = max((f.t_ms for f in frames), default=None)
-    assert frames and len(frames) <= 11, "Tx stopped too early or not at all"
-    late = rig.collect(rig.b, 1.0)
+    assert len(rig.collect(rig.b, 4.0, keepalive=[rig.a], until=3)) == 3
+    frames = rig.collect_sim(rig.b, 2.5)       # host A quiet: dead-man 2 s + a frame in flight
+    assert 5 <= len(frames) <= 12, "Tx stopped too early or not at all"
+    late = rig.collect_sim(rig.b, 3.0)
     assert late == [], "Tx went on after the dead-man time"
     st = rig.stats(rig.a)
     assert st.deadman_trips == 1 and not st.tx_armed
-    print(f"\nlast frame {last} ms (MCU clock); quiet since host t={t_quiet:.1f}")
     # Alive again is not enough: the beacon must be re-sent.
-    assert rig.collect(rig.b, 0.6, keepalive=[rig.a]) == []
+    assert rig.collect_sim(rig.b, 0.6, keepalive=[rig.a]) == []
 
 
 def test_python_and_firmware_frames_interoperate(rig):
@@ -216,5 +227,5 @@ def test_python_and_firmware_frames_interoperate(rig):
     payload = b"from python " + bytes(range(20))
     chips = "".join(map(str, frame_chips(payload).tolist()))
     rig.cmd(f"inject B {int(CYCLES_PER_CHIP * 0.98)} {chips}")
-    pkt, _ = rig.b.wait_for(PacketType.RX_FRAME, 1.0)
+    pkt, _ = rig.b.wait_for(PacketType.RX_FRAME, 3.0)
     assert pkt is not None and parse_rx_frame(pkt).payload == payload
