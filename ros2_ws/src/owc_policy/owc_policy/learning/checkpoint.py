@@ -125,3 +125,35 @@ def load_policy(path: Union[str, Path], expected_spec: Optional[EnvSpec] = None)
 
 def config_fields() -> Tuple[str, ...]:
     return tuple(f.name for f in fields(TrainConfig))
+
+
+def export(src: Union[str, Path], dst: Union[str, Path], note: Optional[dict] = None) -> Path:
+    """Policy-only copy of a training checkpoint (what the ROS graph and the demo load)."""
+    cfg, spec, policy, blob = load(src)
+    progress = {k: v for k, v in blob.get("progress", {}).items()
+                if isinstance(v, (int, float, str))}
+    progress.update(note or {})
+    return save(dst, cfg, spec, policy, progress=progress, policy_only=True)
+
+
+def main(argv=None) -> None:
+    import argparse
+    p = argparse.ArgumentParser(description="python -m owc_policy.learning.checkpoint "
+                                            "export SRC DST: policy-only copy of SRC")
+    p.add_argument("cmd", choices=["export", "info"])
+    p.add_argument("src")
+    p.add_argument("dst", nargs="?")
+    a = p.parse_args(argv)
+    if a.cmd == "export":
+        if not a.dst:
+            p.error("export needs DST")
+        print(export(a.src, a.dst))
+    else:
+        blob = read(a.src)
+        print(json.dumps({"format_version": blob["format_version"],
+                          "config": json.loads(blob["config"]), "spec": blob["spec"],
+                          "policy_only": blob.get("policy_only", False)}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
