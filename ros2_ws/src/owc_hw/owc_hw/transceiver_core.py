@@ -11,7 +11,7 @@ and the ``Link`` seam between the transceiver node and a physical layer.
   (sim: chips the sim channel delivered) and ``poll()`` (serial: frames the Arduino decoded)
   return good payloads; ``stats()`` the receiver's counters.
 - ``SimLink``: the frame codec and ``FrameReceiver`` of owc_hw.link in software.
-- ``SerialLink``: the seam the rig fills in (owc_hw.link.serial_proto.McuLink over pyserial).
+- ``SerialLink`` (owc_hw.serial_link): the Arduino over pyserial (owc_hw.link.McuLink).
 """
 from __future__ import annotations
 
@@ -139,22 +139,8 @@ class SimLink(Link):
         return s.frames_ok, s.crc_errors, s.decode_errors
 
 
-class SerialLink(Link):
-    """The Arduino over pyserial (owc_hw.link.serial_proto.McuLink): filled in by the rig issue.
-
-    To do there: open ``port`` at 115200, ``McuLink.set_slot(slot, n_slots, slot_ms)``; ``send``
-    -> ``tx_beacon(payload)`` (returns None: the MCU puts it on the air in its slot); ``poll`` ->
-    payloads of RX_FRAME packets (``parse_rx_frame``), ``stats`` from their counters; ``close``
-    -> ``STOP_TX``. A PING at least every DEADMAN_MS keeps the MCU transmitting.
-    """
-
-    def __init__(self, port: str, slot: int, n_slots: int, slot_ms: float) -> None:
-        raise ParamError(f"parameter 'link' = 'serial' (port {port!r}) is not available yet: "
-                         "the rig issue implements owc_hw.transceiver_core.SerialLink; "
-                         "allowed now: 'sim'")
-
-
-def make_link(p: TransceiverParams, slot: int) -> Link:
+def make_link(p: TransceiverParams, slot: int, log=None) -> Link:
     if p.link == "sim":
         return SimLink()
-    return SerialLink(p.serial_port, slot, p.n_slots, p.slot_ms)
+    from .serial_link import SerialLink  # pyserial only where it is used
+    return SerialLink(p.serial_port, slot, p.n_slots, p.slot_ms, log=log)

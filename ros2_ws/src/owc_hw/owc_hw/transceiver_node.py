@@ -4,7 +4,7 @@ frames are dropped and counted in the OwcFrame counters).
 
 link sim: chips go out on ``owc/light_out`` and come back from the sim channel on
 ``owc/light_in`` (header stamp = the state the sender's beacon describes). link serial: the
-Arduino (owc_hw.transceiver_core.SerialLink, the rig issue). Lockstep: a beacon is sent at once
+Arduino (owc_hw.serial_link.SerialLink; docs/RIG.md). Lockstep: a beacon is sent at once
 (slots are logical: the channel keeps them apart) and, after the round's last slot, ``owc/round``
 (std_msgs/Header: stamp = the round's state, frame_id = number of senders decoded in it) tells
 the policy that the round is complete. Realtime: a beacon waits for the start of the own slot.
@@ -37,7 +37,7 @@ def make_node():
                 raise ParamError(f"parameter 'slot' = {self.slot} (robot {self.robot}) is "
                                  f"invalid: allowed 0..n_slots-1 = {p.n_slots - 1}")
             self.core = TransceiverCore(self.robot)
-            self.link = make_link(p, self.slot)
+            self.link = make_link(p, self.slot, log=self.get_logger())
             self.tdma = Tdma(p.n_slots, self.slot, p.slot_ms / 1000.0)
             qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
             self.pub_rx = self.create_publisher(OwcFrame, "owc/rx", qos)
