@@ -54,13 +54,17 @@ install_apt() {
 make_venv() {
   [ -x "$VENV/bin/python" ] || { say "venv: creating $VENV"; "$PY" -m venv "$VENV"; }
   local want have=""
-  want=$(sha256sum requirements.lock | cut -d' ' -f1)
+  want=$(cat requirements.lock requirements-nodeps.txt | sha256sum | cut -d' ' -f1)
   [ -f "$VENV/.owc-lock-sha256" ] && have=$(cat "$VENV/.owc-lock-sha256")
   if [ "$want" != "$have" ]; then
     say "venv: installing requirements.lock (first time about a minute)"
     if ! "$VENV/bin/pip" install -q --disable-pip-version-check -r requirements.lock 2>&1 \
         | { grep -v "is ignored: it is neither a file nor a directory" || true; }; then
       die "pip install -r requirements.lock failed (see the pip output above)"
+    fi
+    if ! "$VENV/bin/pip" install -q --disable-pip-version-check --no-deps -r requirements-nodeps.txt 2>&1 \
+        | { grep -v "is ignored: it is neither a file nor a directory" || true; }; then
+      die "pip install --no-deps -r requirements-nodeps.txt failed (see the pip output above)"
     fi
     echo "$want" > "$VENV/.owc-lock-sha256"
   else
