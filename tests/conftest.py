@@ -14,8 +14,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # tests/ros_helpers.py
 REPO = Path(__file__).resolve().parents[1]
 for pkg in ("owc_sim", "owc_policy", "owc_hw"):
     path = str(REPO / "ros2_ws" / "src" / pkg)
-    if path not in sys.path:
-        sys.path.insert(0, path)
+    # First on the path even when the venv's owc_src.pth already lists it (at the end, behind
+    # the colcon install that scripts/env.sh puts on PYTHONPATH): tests see the source tree.
+    while path in sys.path:
+        sys.path.remove(path)
+    sys.path.insert(0, path)
 
 # Keep unit tests to one thread: the CI machine has two cores and tests run beside other work.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
