@@ -192,7 +192,8 @@ def make_node():
         def finish_episode(self, st) -> None:
             c = self.covered
             rec = {"episode": st.episode, "covered": c, "arrival_10": c[min(10, len(c) - 1)],
-                   "arrival_20": c[min(20, len(c) - 1)], "stopped": sorted(set(range(self.n)) - self.twin.active)}
+                   "arrival_20": c[min(20, len(c) - 1)], "stopped": sorted(set(range(self.n)) - self.twin.active),
+                   "final_pos": st.pos.round(5).tolist()}
             if self.summary:
                 self.summary.write(json.dumps(rec) + "\n")
                 self.summary.flush()
@@ -206,6 +207,9 @@ def make_node():
             waited = time.monotonic() - self.published_at
             if self.started and waited > self.p.cmd_timeout_s:
                 if self.round_sent is None:       # silent transmitters: deliver without them
+                    quiet = sorted(self.twin.active - set(self.channel.pending))
+                    self.get_logger().warn(f"robots {quiet} silent (no beacon) for "
+                                           f"{waited:.1f} s: stopped")
                     self.twin.active &= set(self.channel.pending)
                     self.maybe_deliver(force=True)
                 else:                             # silent robots stop; the others go on
