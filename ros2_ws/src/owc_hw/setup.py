@@ -22,6 +22,7 @@ setup(
             "transceiver_node = owc_hw.transceiver_node:main",
             "camera_node = owc_hw.camera_node:main",
             "toio_node = owc_hw.toio_node:main",
+            "mcu_bridge_node = owc_hw.mcu_bridge_node:main",
         ],
     },
 )

@@ -2,7 +2,9 @@
 
 Publishes per robot ``robotK/pose``, ``robotK/camera/image`` (rgb8, every row the line scan),
 ``robotK/owc/light_in``; subscribes ``robotK/cmd`` and ``robotK/owc/light_out``; publishes
-``episode``; serves ``reset_world``. Modes (docs/GRAPH.md): lockstep steps once every active
+``episode`` and ``owc/links`` (std_msgs/UInt8MultiArray [rx, tx], latched: heard[i, j] of the
+published state, which the firmware-in-the-loop bridge turns into optical gates); serves
+``reset_world``. Modes (docs/GRAPH.md): lockstep steps once every active
 robot has commanded the current tick and delivers each tick's optical round once every active
 transmitter has sent; realtime steps at ``rate_hz`` on the latest commands and passes light on
 as it comes. The logic is in owc_sim.twin (pure); this file only converts messages.
@@ -84,6 +86,14 @@ def make_node():
             self.pub_light = [self.create_publisher(OpticalSignal, s + "owc/light_in", qos)
                               for s in ns]
             self.pub_ep = self.create_publisher(EpisodeStatus, "episode", qos)
+            from rclpy.qos import DurabilityPolicy
+            from std_msgs.msg import MultiArrayDimension, UInt8MultiArray
+            self.pub_links = self.create_publisher(UInt8MultiArray, "owc/links", QoSProfile(
+                depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            self.links_msg = UInt8MultiArray()
+            self.links_msg.layout.dim = [MultiArrayDimension(label="rx", size=n, stride=n * n),
+                                         MultiArrayDimension(label="tx", size=n, stride=n)]
             for i, s in enumerate(ns):
                 self.create_subscription(MoveCommand, s + "cmd",
                                          lambda m, i=i: self.on_cmd(i, m), qos)
@@ -122,6 +132,10 @@ def make_node():
                                landmark_y=st.landmark_pos[:, 1].tolist())
             ep.header.stamp, ep.header.frame_id = stamp, "world"
             self.pub_ep.publish(ep)
+            links = np.asarray(st.heard, np.uint8).reshape(-1).tolist()
+            if links != list(self.links_msg.data):
+                self.links_msg.data = links
+                self.pub_links.publish(self.links_msg)
             for i in range(self.n):
                 pose = RobotPose(robot_id=i, x=float(st.pos[i, 0]), y=float(st.pos[i, 1]),
                                  heading=float(st.view_dir[i]),

@@ -1,4 +1,4 @@
-# simavr harness: two ATmega328P + optical channel + pty UARTs (see owc_link_sim.c).
+# simavr harness: 2..4 ATmega328P + optical channel + pty UARTs (see owc_link_sim.c).
 CC      ?= gcc
 CFLAGS  ?= -O2 -Wall -Wextra
 SIMAVR_CFLAGS := $(shell pkg-config --cflags simavr)

@@ -1,0 +1,103 @@
+"""MCU bridge node: firmware in the loop with the sim twin.
+
+Starts the simavr harness (owc_hw.mcu_bridge.Harness: one simulated ATmega328P per robot
+running the real OWC firmware, UART K on a pty symlinked at ``<links_dir>/robotK``) and drives
+its optical gates from the sim node's ``owc/links`` (std_msgs/UInt8MultiArray, heard[rx, tx],
+latched): MCU tx's LED reaches MCU rx's phototransistor iff the sim twin says rx hears tx. Each
+robot then runs ``transceiver_node link:=serial serial_port:=<links_dir>/robotK`` instead of
+``link:=sim``; nothing else in the graph changes (scripts/run_graph.sh --link serial).
+
+All gates are closed until the first ``owc/links`` message. Every ``stats_period_s`` the
+harness's lag behind real time is checked (warned above 0.1 s). A harness that exits or whose
+simulated MCU crashes stops the node with an error (exit 1); the transceivers then report the
+lost port and retry.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from owc_sim.node_params import ParamError, check_range, declare, run_node
+
+from .mcu_bridge import Harness, mask_from_flat, robot_links
+
+
+@dataclass
+class BridgeParams:
+    n_robots: int = 3                # MCUs, one per robot (2..4)
+    links_dir: str = "/tmp/owc_mcu"  # pty symlinks <links_dir>/robotK
+    harness: str = ""                # "" = $OWC_ROOT/ros2_ws/src/owc_hw/firmware/sim/build/owc_link_sim
+    firmware: str = ""               # "" = $OWC_ROOT/ros2_ws/src/owc_hw/firmware/build/owc_link.elf
+    links_topic: str = "/owc/links"
+    stats_period_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        check_range("n_robots", self.n_robots, 2, 4)
+        check_range("stats_period_s", self.stats_period_s, 0.0, low_open=True)
+        for name in ("harness", "firmware"):
+            path = getattr(self, name)
+            if path and not os.path.isfile(path):
+                raise ParamError(f"parameter '{name}' = {path!r} is invalid: no such file "
+                                 "(build: make -C ros2_ws/src/owc_hw/firmware all sim)")
+
+
+def make_node():
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import UInt8MultiArray
+
+    class BridgeNode(Node):
+        def __init__(self) -> None:
+            super().__init__("mcu_bridge")
+            p = self.p = declare(self, BridgeParams)
+            try:
+                self.harness = Harness(robot_links(Path(p.links_dir), p.n_robots),
+                                       harness=p.harness or None, firmware=p.firmware or None,
+                                       gates=0)
+            except FileNotFoundError as e:
+                raise ParamError(f"parameter 'harness'/'firmware': {e}") from e
+            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.create_subscription(UInt8MultiArray, p.links_topic, self.on_links, qos)
+            self.create_timer(p.stats_period_s, self.on_stats)
+            self.updates = 0
+            self.get_logger().info(
+                f"{p.n_robots} simulated MCUs, ports "
+                f"{', '.join(str(x) for x in self.harness.links)}; gates closed until "
+                f"{p.links_topic}")
+
+        def on_links(self, m) -> None:
+            try:
+                mask = mask_from_flat(list(m.data), self.p.n_robots)
+            except ValueError as e:
+                self.get_logger().error(f"{self.p.links_topic}: {e} (n_robots = "
+                                        f"{self.p.n_robots}?)", throttle_duration_sec=5.0)
+                return
+            if self.harness.set_gates(mask):
+                self.updates += 1
+                self.get_logger().debug(f"gates 0x{mask:x}")
+
+        def on_stats(self) -> None:
+            s = self.harness.stats()
+            lag = float(s.get("lag_s", 0.0))
+            msg = (f"sim {s.get('sim_s', 0):.1f} s, lag {lag:.3f} s, gates "
+                   f"0x{int(s.get('gates', 0)):x}, {self.updates} gate updates")
+            if lag > 0.1:
+                self.get_logger().warn(msg + ": the simulated MCUs run behind real time "
+                                       "(loaded machine)", throttle_duration_sec=30.0)
+            else:
+                self.get_logger().info(msg, throttle_duration_sec=30.0)
+
+        def close(self) -> None:
+            self.harness.close()
+
+    return BridgeNode()
+
+
+def main() -> None:
+    run_node(make_node, "mcu_bridge_node")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,107 @@
+#!/usr/bin/env bash
+# Start the owc node graph for N robots, one `ros2 run` (scripts/ros2_run) per node, robots under
+# /robot0, /robot1, ...; record every topic to MCAP; on exit (episodes done, Ctrl-C or TERM) stop
+# every node cleanly and print the arrival rates (Table II columns) and a trajectory PNG.
+#
+#   scripts/run_graph.sh --checkpoint DIR [--robots 3] [--mode sim|hw] [--task simple_spread]
+#       [--comm owc|full|none] [--episodes 10] [--seed 12345] [--sync lockstep|realtime]
+#       [--rate 10] [--out results/graph_run] [--label NAME] [--no-record]
+#
+# sim: the sim node is the robots, cameras and optical channel. hw: toio_node + camera_node per
+# robot and the transceiver over the Arduino (link serial, ports /dev/owc_rK or --serial-prefix);
+# runs until Ctrl-C. Source-free: sources scripts/env.sh itself.
+set -euo pipefail
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+ROBOTS=3 MODE=sim TASK=simple_spread COMM=owc EPISODES=10 SEED=12345 SYNC=lockstep RATE=10
+CKPT="" OUT="$ROOT/results/graph_run" LABEL="" RECORD=1 SERIAL_PREFIX=/dev/owc_r
+while [ $# -gt 0 ]; do
+  case $1 in
+    --robots) ROBOTS=$2; shift 2;; --mode) MODE=$2; shift 2;; --task) TASK=$2; shift 2;;
+    --comm) COMM=$2; shift 2;; --episodes) EPISODES=$2; shift 2;; --seed) SEED=$2; shift 2;;
+    --sync) SYNC=$2; shift 2;; --rate) RATE=$2; shift 2;; --checkpoint) CKPT=$2; shift 2;;
+    --out) OUT=$2; shift 2;; --label) LABEL=$2; shift 2;; --no-record) RECORD=0; shift;;
+    --serial-prefix) SERIAL_PREFIX=$2; shift 2;;
+    -h|--help) sed -n 2,13p "$0"; exit 0;;
+    *) echo "run_graph.sh: unknown argument $1 (see --help)" >&2; exit 2;;
+  esac
+done
+[ -n "$CKPT" ] || { echo "run_graph.sh: --checkpoint DIR is required" >&2; exit 2; }
+case $MODE in sim|hw) ;; *) echo "run_graph.sh: --mode sim or hw, not $MODE" >&2; exit 2;; esac
+LABEL=${LABEL:-$COMM}
+# shellcheck disable=SC1091
+set +u; . "$ROOT/scripts/env.sh"; set -u
+RUN="$ROOT/scripts/ros2_run"
+mkdir -p "$(dirname "$OUT")"
+LOGS="$OUT.logs"; rm -rf "$LOGS"; mkdir -p "$LOGS"
+SUMMARY="$OUT.jsonl" MCAP="$OUT.mcap" PNG="$OUT.png"
+rm -f "$SUMMARY" "$MCAP"
+PIDS=()
+start() {  # start NAME PKG EXE ARGS...: in its own process group, output to LOGS/NAME.log
+  local name=$1; shift
+  setsid "$RUN" "$@" > "$LOGS/$name.log" 2>&1 &
+  PIDS+=($!)
+}
+stop_all() {
+  trap - INT TERM
+  for pid in "${PIDS[@]}"; do kill -INT -- "-$pid" 2>/dev/null || true; done
+  local t=0
+  while [ $t -lt 50 ]; do
+    local alive=0
+    for pid in "${PIDS[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
+    [ $alive = 0 ] && break
+    sleep 0.1; t=$((t + 1))
+  done
+  for pid in "${PIDS[@]}"; do kill -KILL -- "-$pid" 2>/dev/null || true; done
+  wait 2>/dev/null || true
+}
+trap 'echo "[run_graph] stopping"; stop_all; INTERRUPTED=1' INT TERM
+INTERRUPTED=0
+
+[ $RECORD = 1 ] && start recorder owc_sim recorder_node --ros-args -p path:="$MCAP"
+if [ "$MODE" = sim ]; then
+  SIM_PID_INDEX=${#PIDS[@]}
+  start sim owc_sim sim_node --ros-args -p task:="$TASK" -p n_agents:="$ROBOTS" \
+    -p comm:="$COMM" -p mode:="$SYNC" -p rate_hz:="$RATE" -p seed:="$SEED" \
+    -p block:="$EPISODES" -p episodes:="$EPISODES" -p summary_path:="$SUMMARY"
+fi
+for ((i = 0; i < ROBOTS; i++)); do
+  ns=(-r "__ns:=/robot$i")
+  if [ "$MODE" = hw ]; then
+    start "toio$i" owc_hw toio_node --ros-args "${ns[@]}"
+    start "camera$i" owc_hw camera_node --ros-args "${ns[@]}"
+    link=(-p link:=serial -p serial_port:="$SERIAL_PREFIX$i")
+  else
+    link=(-p link:=sim)
+  fi
+  start "linescan$i" owc_hw linescan_node --ros-args "${ns[@]}"
+  start "transceiver$i" owc_hw transceiver_node --ros-args "${ns[@]}" -p n_slots:="$ROBOTS" \
+    -p mode:="$SYNC" "${link[@]}"
+  start "policy$i" owc_policy policy_node --ros-args "${ns[@]}" -p checkpoint:="$CKPT" \
+    -p mode:="$SYNC"
+done
+echo "[run_graph] $MODE graph: $ROBOTS robots, $TASK, comm $COMM, $SYNC, checkpoint $CKPT" \
+     "(domain $ROS_DOMAIN_ID, logs $LOGS)"
+
+if [ "$MODE" = sim ]; then
+  # the sim node exits 0 after --episodes episodes; any node dying early is an error
+  SIM_PID=${PIDS[$SIM_PID_INDEX]}
+  while kill -0 "$SIM_PID" 2>/dev/null && [ $INTERRUPTED = 0 ]; do
+    for n in "$LOGS"/policy*.log "$LOGS"/transceiver*.log "$LOGS"/linescan*.log; do
+      if grep -q "bad parameter" "$n" 2>/dev/null; then
+        echo "[run_graph] $(basename "$n" .log) did not start:"; tail -n 3 "$n"; stop_all; exit 2
+      fi
+    done
+    sleep 0.5
+  done
+  [ $INTERRUPTED = 0 ] && { wait "$SIM_PID" || { echo "[run_graph] sim node failed:"; tail -n 20 "$LOGS/sim.log"; stop_all; exit 1; }; }
+else
+  while [ $INTERRUPTED = 0 ]; do sleep 0.5; done
+fi
+[ $INTERRUPTED = 1 ] || stop_all
+if [ -s "$SUMMARY" ]; then
+  args=(--summary "$SUMMARY" --label "$LABEL")
+  [ $RECORD = 1 ] && [ -s "$MCAP" ] && args+=(--mcap "$MCAP" --png "$PNG")
+  echo "| comm | arrival rate (20 steps) % | arrival rate (10 steps) % | episodes |"
+  echo "|---|---|---|---|"
+  python -m owc_sim.graph_report "${args[@]}"
+fi
