@@ -73,14 +73,21 @@ def cell_name(c: Dict, seed: int) -> str:
     return f"{c['task']}_{c['algo']}_{c['comm']}_{c['method']}{adv}_s{seed}"
 
 
+def is_main(c: Dict) -> bool:
+    """The 6 cells the issue's claims are about: MADDPG on simple_spread."""
+    return c["task"] == "simple_spread" and c["algo"] == "maddpg"
+
+
 def run_cell(c: Dict, seed: int, args) -> Dict:
     name = cell_name(c, seed)
+    steps = args.main_steps if (is_main(c) and args.main_steps) else args.steps
+    episodes = args.main_episodes if (is_main(c) and args.main_episodes) else args.episodes
     runs = REPO / "runs" / "grid"
     ev = runs / name / "eval.json"
     if ev.exists():
         return json.loads(ev.read_text())
     cmd = [PY, "-m", "owc_policy.learning.train", "--task", c["task"], "--algo", c["algo"],
-           "--comm", c["comm"], "--method", c["method"], "--steps", str(args.steps),
+           "--comm", c["comm"], "--method", c["method"], "--steps", str(steps),
            "--seed", str(seed), "--name", name, "--runs-dir", str(runs), "--progress",
            "false", "--final-eval-episodes", "0"]
     if c["adv_method"]:
@@ -88,17 +95,16 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
     if (runs / name / "checkpoint").exists():
         cmd += ["--resume"]
     t0 = time.time()
-    log = open(runs.parent / f"grid_{name}.log", "w") if runs.parent.exists() else None
     (runs / name).mkdir(parents=True, exist_ok=True)
-    log = open(runs / name / "train.log", "w")
+    log = open(runs / name / "train.log", "a")
     subprocess.run(cmd, check=True, env=ENV, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
     train_s = time.time() - t0
     subprocess.run([PY, "-m", "owc_policy.learning.evaluate", "--checkpoint",
-                    str(runs / name / "checkpoint"), "--episodes", str(args.episodes),
+                    str(runs / name / "checkpoint"), "--episodes", str(episodes),
                     "--progress", "false", "--out", str(ev)], check=True, env=ENV, cwd=REPO,
                    stdout=log, stderr=subprocess.STDOUT)
     res = json.loads(ev.read_text())
-    res.update(seed=seed, steps=args.steps, train_wall_s=round(train_s, 1), name=name)
+    res.update(seed=seed, steps=steps, train_wall_s=round(train_s, 1), name=name)
     ev.write_text(json.dumps(res, sort_keys=True))
     print(f"{name}: {res['success_rate']:.1f} +- {res['ci95']:.1f}  ({train_s:.0f} s)",
           flush=True)
@@ -143,8 +149,9 @@ def write_outputs(rows: List[Dict], args, command: str) -> None:
     eps = sorted({r["episodes"] for r in rows})
     lines = ["# Table I: success rate (%) on simple_spread, N = 3", "",
              f"Made by `{command}`.", "",
-             f"Ours: {', '.join(map(str, steps))} env steps per run (paper: 200K), seeds "
-             f"{seeds}, {', '.join(map(str, eps))} evaluation episodes per run (paper: 10K). "
+             f"Ours: env steps per run {_per_cell(rows, 'steps')} (paper: 200K), seeds "
+             f"{seeds}, evaluation episodes per run {_per_cell(rows, 'episodes')} (paper: "
+             "10K). "
              "Ours +- = 95% interval (one seed: over episodes; several seeds: between seeds). "
              "Paper +- as printed in its Table I.", "",
              "| Algorithm | Full vc (ours / paper) | Full base | OWC vc | OWC base | "
@@ -171,6 +178,17 @@ def write_outputs(rows: List[Dict], args, command: str) -> None:
             lines.append(f"| {task} | {label} | " + " | ".join(vals) + " |")
     (res_dir / "table1.md").write_text("\n".join(lines) + "\n")
     plot_fig6(agg, res_dir / "fig6.png", steps, seeds)
+
+
+def _per_cell(rows: List[Dict], key: str) -> str:
+    main = sorted({r[key] for r in rows if is_main(r)})
+    rest = sorted({r[key] for r in rows if not is_main(r)})
+    out = []
+    if main:
+        out.append(f"{'/'.join(map(str, main))} for the MADDPG cells")
+    if rest:
+        out.append(f"{'/'.join(map(str, rest))} for the other algorithms and tasks")
+    return ", ".join(out)
 
 
 def plot_fig6(agg: Dict, path: Path, steps, seeds) -> None:
@@ -209,12 +227,17 @@ def main() -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--episodes", type=int, default=10_000)
+    p.add_argument("--main-steps", type=int, default=None,
+                   help="steps of the 6 MADDPG simple_spread cells (default --steps)")
+    p.add_argument("--main-episodes", type=int, default=None,
+                   help="evaluation episodes of those cells (default --episodes)")
     p.add_argument("--only", choices=["all", "table1", "fig6"], default="all")
     p.add_argument("--report", action="store_true", help="only rebuild the outputs")
     p.add_argument("--command", default=None, help="command line to record in table1.md")
     args = p.parse_args()
     command = args.command or "python benchmarks/paper_grid.py " + " ".join(sys.argv[1:])
     jobs = [(c, s) for s in args.seeds for c in cells(args.only)]
+    jobs.sort(key=lambda j: (not is_main(j[0]), j[1]))  # the claims' cells first
     rows: List[Dict] = []
     if not args.report:
         with ThreadPoolExecutor(args.jobs) as ex:

@@ -81,7 +81,10 @@ def main() -> None:
     eval_s = time.time() - t0
     print(f"eval: {args.episodes} episodes in {eval_s:.1f} s, success {res['success_rate']:.1f}%",
           flush=True)
-    scale = 200_000 / summary["env_steps"]
+    # extrapolation of a shorter run: the warm-up (no updates) is counted at the update rate,
+    # so the 200K figure is an upper bound
+    warm = min(cfg.learning_starts, summary["env_steps"] - 1)
+    scale = (200_000 - warm) / (summary["env_steps"] - warm)
     out = {"update_s_batch256": round(u256, 4), "update_s_batch1024": round(u1024, 4),
            "train_env_steps": summary["env_steps"], "train_wall_s": round(train_s, 1),
            "train_wall_s_per_200k": round(train_s * scale, 1),
@@ -89,7 +92,8 @@ def main() -> None:
            "eval_episodes": args.episodes, "eval_wall_s": round(eval_s, 1),
            "eval_10k_within_60s": eval_s * 10_000 / args.episodes <= 60.0,
            "success_rate": round(res["success_rate"], 2), "ci95": round(res["ci95"], 2),
-           "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count()}
+           "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
+           "load_avg_1min_at_end": round(os.getloadavg()[0], 2)}
     print(json.dumps(out, sort_keys=True))
 
 

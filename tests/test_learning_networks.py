@@ -19,7 +19,8 @@ B, A, T, W, M = 4, 3, 3, 64, 6
 def spec(a=A, m=M, adv=()):
     return EnvSpec(n_agents=a, n_entities=m, history=T, scan_width=W,
                    is_adversary=[i in adv for i in range(a)], max_distance=[0.2] * a,
-                   entity_names=[f"e{i}" for i in range(m)])
+                   entity_names=[f"e{i}" for i in range(m)],
+                   palette=[[(i + 1) * 51 / 255.0, 0.0, 1.0] for i in range(m)])
 
 
 def random_obs(b=B, a=A, m=M, seed=0, a_obs=None):
@@ -55,7 +56,22 @@ def test_encoder_and_heads_shapes():
     si, st, cm = obs_vectors(random_obs(), None, A)
     assert si.shape == (B, A, 9, W) and st.shape == (B, A, 4 + A)
     assert cm.shape == (B, A, T * A * (5 + M))
-    assert t.f(torch.cat([st, cm], -1)).shape == (B, A, 36, M)
+    f_in = pol.f_input(torch.cat([st, cm], -1), random_obs().scans)
+    assert f_in.shape == (B, A, 4 + A + T * A * (5 + M) + T * M * 3)
+    assert t.f(f_in).shape == (B, A, 36, M)
+
+
+def test_scan_bearings_locate_entities():
+    from owc_policy.learning.features import scan_bearings
+    pal = torch.tensor(spec().palette)
+    scans = torch.zeros(1, 1, T, W, 3)
+    scans[0, 0, -1, 0:2] = pal[2]            # entity 2 at the leftmost pixels: +fov/2 side
+    scans[0, 0, -1, 31:33] = pal[4]          # entity 4 in the centre
+    fov = math.radians(100)
+    out = scan_bearings(scans, pal, fov).reshape(T, M, 3)
+    assert out[-1, :, 0].tolist() == [0, 0, 1, 0, 1, 0] and out[:-1, :, 0].sum() == 0
+    ang = torch.atan2(out[-1, :, 2], out[-1, :, 1])
+    assert abs(float(ang[2]) - (fov / 2 - fov / W)) < 1e-5 and abs(float(ang[4])) < 1e-5
 
 
 @pytest.mark.parametrize("algo", ["maddpg", "ddpg", "rmaddpg", "marl_trans"])

@@ -80,7 +80,8 @@ def check_config(saved: TrainConfig, expected: TrainConfig) -> None:
 
 def check_spec(saved: EnvSpec, expected: EnvSpec) -> None:
     a, b = asdict(saved), asdict(expected)
-    diff = [f"{k}: checkpoint {a[k]!r} != env {b[k]!r}" for k in a if a[k] != b[k]]
+    diff = [f"{k}: checkpoint {a[k]!r} != env {b[k]!r}" for k in a
+            if a[k] != b[k] and not (k == "palette" and a[k] is None)]
     if diff:
         raise CheckpointError("checkpoint was trained on a different env: " + "; ".join(diff))
 

@@ -6,7 +6,8 @@ from the paper (Sec. IV-A) are marked *paper*; the others are our choices, each 
 
 "Steps" everywhere means **environment transitions summed over the batch of environments**:
 one batched ``env.step`` on B environments counts B steps (agents are not multiplied in). A
-200K-step run with ``num_envs=64`` is therefore 3125 batched steps = 10,000 episodes of 20 steps.
+200K-step run with ``num_envs=16`` is therefore 12,500 batched steps = 10,000 episodes of 20
+steps.
 """
 from __future__ import annotations
 
@@ -54,9 +55,12 @@ class TrainConfig:
     """Episode length; *paper*: 20 steps per episode."""
     history: int = 3
     """T, stacked past steps; *paper* T = 3."""
-    num_envs: int = 64
-    """B, environments stepped together. Ours: 64 makes 200K steps only 3125 batched steps,
-    which is what lets the 200K run fit 15 min on 2 CPU cores."""
+    num_envs: int = 16
+    """B, environments stepped together. Ours: 16 makes 200K steps 12,500 batched steps with
+    one update each. We tried 64 envs with one batch-256 update per batched step (4x fewer,
+    larger updates, ~2x faster per env step): at equal wall time it learned clearly less
+    (simple_spread OWC+vc: return -38.9 vs -34.1 after ~150 s), because the number of
+    gradient steps, not the samples, limits learning from pixels here."""
     # ---- networks (paper sizes) ---------------------------------------------------------
     conv_layers: int = 4
     """*paper*: four 1D conv layers."""
@@ -92,19 +96,23 @@ class TrainConfig:
     """*paper*: Adam lr of the critic (and the shared conv encoder, trained by the critic)."""
     lr_fg: float = 5e-4
     """*paper*: Adam lr of f and g."""
-    gamma: float = 0.95
-    """Ours (paper silent): MPE/MADDPG default; a 20-step horizon needs no longer memory."""
-    tau: float = 0.01
-    """Ours (paper silent): Polyak rate of target networks, the MADDPG reference value."""
-    batch_size: int = 256
-    """Ours: sampled transitions per update. 256 at one update per batched step replays each
-    transition ~4 times (256 / 64) at ~0.1 s per update on one core; 1024 would be 4x slower."""
+    gamma: float = 0.9
+    """Ours (paper silent): horizon ~10 steps, the time any landmark of the 2 m field needs at
+    S = 0.2 m per step within the 20-step episode. With the MPE value 0.95 and tau 0.01 the
+    critic had not even converged after 50K steps of our budget."""
+    tau: float = 0.02
+    """Ours (paper silent): Polyak rate of target networks (MPE uses 0.01 with far more
+    updates; 0.02 propagates values twice as fast over our ~12K updates)."""
+    batch_size: int = 64
+    """Ours: sampled transitions per update. 64 per batched step of 16 envs replays each
+    transition ~4 times; one paper-size update costs ~30 ms on one core here (batch 1024:
+    ~0.5 s, which would allow only ~1800 updates in 15 min)."""
     update_every: int = 1
-    """Ours: batched env steps between updates (1 = every 64 env steps)."""
+    """Ours: batched env steps between updates (1 = one update every 16 env steps)."""
     buffer_size: int = 100_000
-    """Ours: replay capacity in transitions (last 5000 episodes; scans stored as uint8)."""
+    """Ours: replay capacity in transitions (last 5000 episodes, ~170 MB: scans as uint8)."""
     learning_starts: int = 4_000
-    """Ours: env steps of uniform random actions before the first update (200 episodes)."""
+    """Ours: env steps of uniform random actions before the first update (250 episodes)."""
     grad_clip: float = 1.0
     """Ours: max grad norm for actor and critic (MADDPG reference uses 0.5)."""
     expl_noise: float = 0.3
@@ -122,12 +130,19 @@ class TrainConfig:
     """Ours: during training theta is a uniformly random candidate with this probability, else
     the f/g search result (Algorithm 2). Random directions give f and g data about every angle;
     the search keeps the visited states close to those at execution."""
-    fg_batch_size: int = 256
-    """Ours: transitions per f / g update (one f and one g step per actor-critic update)."""
+    f_scan_bearings: bool = True
+    """Ours, beyond eq. 2: f also gets, per history step and entity, whether and at which
+    angle (mean pixel ray) the entity appears in the agent's *own* scans. Eq. 2's inputs say
+    only *that* an entity is somewhere in the ~100 deg FOV, so f cannot tell which of the
+    36 candidates faces it; measured with f/g from eq. 2 alone, even an oracle distance s
+    covered only 23% of the landmarks. Set False for the paper's inputs exactly."""
+    fg_batch_size: int = 128
+    """Ours: transitions per f / g update (one f and one g step per actor-critic update); f and
+    g see no pixels, so this is cheap."""
     # ---- PPO (MARL-TRANS) ------------------------------------------------------------
     ppo_epochs: int = 4
     """Ours: PPO epochs per rollout (a rollout = one episode of every env)."""
-    ppo_minibatch: int = 320
+    ppo_minibatch: int = 160
     """Ours: transitions per PPO minibatch."""
     ppo_clip: float = 0.2
     """Ours: PPO ratio clip (the PPO paper's value)."""
@@ -141,7 +156,7 @@ class TrainConfig:
     # ---- logging / checkpoints -------------------------------------------------------
     log_every: int = 5_000
     """Env steps between CSV log rows."""
-    save_every: int = 50_000
+    save_every: int = 10_000
     """Env steps between checkpoints (and one at the end)."""
     runs_dir: str = "runs"
     """Parent directory of run directories."""
@@ -182,4 +197,4 @@ class TrainConfig:
 ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width", "history",
                "conv_layers", "conv_filters", "conv_kernel", "conv_stride", "conv_padding",
                "mlp_layers", "mlp_hidden", "fg_layers", "fg_hidden", "lstm_hidden",
-               "attn_heads", "share_team_params", "n_directions")
+               "attn_heads", "share_team_params", "n_directions", "f_scan_bearings")

@@ -31,6 +31,7 @@ class EnvSpec:
     is_adversary: List[bool]   # [A]
     max_distance: List[float]  # [A] m, S per agent
     entity_names: List[str]    # [M]
+    palette: Optional[List[List[float]]] = None  # [M, 3] RGB in [0, 1] (f's scan bearings)
 
     @classmethod
     def from_env(cls, env) -> "EnvSpec":
@@ -39,7 +40,8 @@ class EnvSpec:
                    history=int(env.cfg.history), scan_width=int(env.cfg.scan_width),
                    is_adversary=[bool(x) for x in env.is_adversary.tolist()],
                    max_distance=[float(x) for x in env.max_distance.tolist()],
-                   entity_names=list(env.entity_names))
+                   entity_names=list(env.entity_names),
+                   palette=[[float(c) for c in row] for row in env.palette.tolist()])
 
     @property
     def teams(self) -> List[List[int]]:
@@ -51,6 +53,10 @@ class EnvSpec:
     @property
     def state_dim(self) -> int:
         return 4 + self.n_agents
+
+    @property
+    def bearing_dim(self) -> int:
+        return self.history * self.n_entities * 3
 
     @property
     def comm_dim(self) -> int:
@@ -97,3 +103,23 @@ def g_history(state: torch.Tensor, comm: torch.Tensor, agents: Sequence[int], hi
     idx = torch.as_tensor(list(agents), dtype=torch.long, device=comm.device)
     c[:, torch.arange(a_obs), -1, idx, 5:] = 0.0
     return torch.cat([state, c.reshape(b, a_obs, -1)], -1)
+
+
+def scan_bearings(scans: torch.Tensor, palette: torch.Tensor, fov: float) -> torch.Tensor:
+    """Where in its own scans each entity is: [B, A', T*M*3] = per history step and entity
+    (seen, cos, sin of the mean pixel angle relative to that step's view direction).
+    Pixel k looks along d + fov/2 - (k + 0.5) fov / W (ARCHITECTURE.md). Colours are
+    compared as uint8 codes, as ``owc_sim.core.topology_from_scan`` does."""
+    b, a, t, w, _ = scans.shape
+    s8 = torch.round(scans * 255).to(torch.int64)
+    p8 = torch.round(palette * 255).to(torch.int64)
+    code_s = (s8[..., 0] * 256 + s8[..., 1]) * 256 + s8[..., 2]          # [B, A, T, W]
+    code_p = (p8[:, 0] * 256 + p8[:, 1]) * 256 + p8[:, 2]                # [M]
+    hit = (code_s[..., None] == code_p).float()                          # [B, A, T, W, M]
+    k = torch.arange(w, dtype=torch.float32, device=scans.device)
+    off = fov / 2 - (k + 0.5) * (fov / w)                                # [W] rad
+    n = hit.sum(-2)                                                      # [B, A, T, M]
+    seen = (n > 0).float()
+    ang = (hit * off[:, None]).sum(-2) / n.clamp_min(1.0)
+    out = torch.stack([seen, torch.cos(ang) * seen, torch.sin(ang) * seen], -1)
+    return out.reshape(b, a, -1)

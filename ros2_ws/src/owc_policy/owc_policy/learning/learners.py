@@ -73,8 +73,10 @@ class FGTrainer:
             team = self.policy.teams[ti]
             sel = team.agents
             st, cm = state[:, sel], comm[:, sel]
-            hist = torch.cat([st, cm], -1).reshape(-1, st.shape[-1] + cm.shape[-1])
-            hist_g = g_history(st, cm, sel, self.spec.history, a).reshape(hist.shape[0], -1)
+            hist_g = g_history(st, cm, sel, self.spec.history, a)
+            hist_g = hist_g.reshape(-1, hist_g.shape[-1])
+            hist = self.policy.f_input(torch.cat([st, cm], -1), o.scans[:, sel])
+            hist = hist.reshape(hist_g.shape[0], -1)
             s_next = o2.self_topology[:, sel].reshape(-1, self.spec.n_entities)
             b = bins[:, sel].reshape(-1)
             mask = (~done)[:, None].expand(-1, len(sel)).reshape(-1)

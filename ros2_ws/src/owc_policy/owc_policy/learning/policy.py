@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from .config import TrainConfig
-from .features import EnvSpec, g_history, obs_vectors
+from .features import EnvSpec, g_history, obs_vectors, scan_bearings
 from .networks import AttentionComm, ConvEncoder, Critic, FNet, GNet, MLP
 from .vc import candidate_angles, search
 
@@ -63,7 +63,8 @@ class TeamModel(nn.Module):
         self.g: Optional[GNet] = None
         if method == "vc":
             hist = spec.state_dim + spec.comm_dim
-            self.f = FNet(hist, m, cfg.n_directions, cfg.fg_hidden, cfg.fg_layers)
+            extra_f = spec.bearing_dim if cfg.f_scan_bearings else 0
+            self.f = FNet(hist + extra_f, m, cfg.n_directions, cfg.fg_hidden, cfg.fg_layers)
             self.g = GNet(hist, m, cfg.fg_hidden, cfg.fg_layers)
 
     # -- feature pipeline --------------------------------------------------------------
@@ -130,6 +131,12 @@ class Policy(nn.Module):
             for ti, agents in enumerate(spec.teams))
         self.register_buffer("max_dist", torch.tensor(spec.max_distance, dtype=torch.float32))
         self.register_buffer("angles", candidate_angles(cfg.n_directions))
+        if cfg.f_scan_bearings and spec.palette is None and any(
+                cfg.team_method(ti == 1) == "vc" for ti in range(len(spec.teams))):
+            raise ValueError("f_scan_bearings needs EnvSpec.palette (the entity colours)")
+        pal = spec.palette if spec.palette is not None else [[0.0] * 3] * spec.n_entities
+        self.register_buffer("palette", torch.tensor(pal, dtype=torch.float32))
+        self.fov = math.radians(cfg.fov_deg)
         self.rnn: Dict[int, Tuple[torch.Tensor, torch.Tensor]] = {}
         self.noise_std = 0.0
 
@@ -158,6 +165,12 @@ class Policy(nn.Module):
                                  f"{', '.join(map(str, shape))}] (A={a}, T={t}, W={w}, M={m})")
         if any(not 0 <= ag < a for ag in agents):
             raise ValueError(f"agent indices {list(agents)} outside [0, {a})")
+
+    def f_input(self, hist: torch.Tensor, scans: torch.Tensor) -> torch.Tensor:
+        """[state, comm] (+ own-scan bearings, see TrainConfig.f_scan_bearings)."""
+        if not self.cfg.f_scan_bearings:
+            return hist
+        return torch.cat([hist, scan_bearings(scans, self.palette, self.fov)], -1)
 
     def team_of(self, agent: int) -> int:
         return 1 if self.spec.is_adversary[agent] else 0
@@ -209,7 +222,8 @@ class Policy(nn.Module):
             th = None
             if team.method == "vc":
                 st, cm = state[:, sel], comm[:, sel]
-                hist = torch.cat([st, cm], -1).reshape(b * len(sel), -1)
+                hist_g0 = torch.cat([st, cm], -1)
+                hist = self.f_input(hist_g0, obs.scans[:, sel]).reshape(b * len(sel), -1)
                 hist_g = g_history(st, cm, ag_idx, self.spec.history, self.spec.n_agents)
                 k_best = search(team.f, team.g, hist, hist_g.reshape(b * len(sel), -1))
                 k_best = k_best.reshape(b, len(sel))
