@@ -5,14 +5,18 @@
 #
 #   scripts/run_graph.sh --checkpoint DIR [--robots 3] [--mode sim|hw] [--task simple_spread]
 #       [--comm owc|full|none] [--episodes 10] [--seed 12345] [--sync lockstep|realtime]
-#       [--rate 10] [--out results/graph_run] [--label NAME] [--no-record]
+#       [--rate 10] [--out results/graph_run] [--label NAME] [--no-record] [--link sim|serial]
 #
 # sim: the sim node is the robots, cameras and optical channel. hw: toio_node + camera_node per
 # robot and the transceiver over the Arduino (link serial, ports /dev/owc_rK or --serial-prefix);
-# runs until Ctrl-C. Source-free: sources scripts/env.sh itself.
+# runs until Ctrl-C. --link serial (with --mode sim): firmware in the loop, the sim twin with the
+# hardware transceiver: mcu_bridge_node runs one simulated Arduino per robot (simavr, real
+# firmware) with optical gates from the sim's /owc/links, and each transceiver runs link:=serial
+# on its pty (docs/RIG.md); needs --sync realtime (the default with it).
+# Source-free: sources scripts/env.sh itself.
 set -euo pipefail
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
-ROBOTS=3 MODE=sim TASK=simple_spread COMM=owc EPISODES=10 SEED=12345 SYNC=lockstep RATE=10
+ROBOTS=3 MODE=sim TASK=simple_spread COMM=owc EPISODES=10 SEED=12345 SYNC="" RATE=10 LINK=sim
 CKPT="" OUT="$ROOT/results/graph_run" LABEL="" RECORD=1 SERIAL_PREFIX=/dev/owc_r
 while [ $# -gt 0 ]; do
   case $1 in
@@ -20,13 +24,20 @@ while [ $# -gt 0 ]; do
     --comm) COMM=$2; shift 2;; --episodes) EPISODES=$2; shift 2;; --seed) SEED=$2; shift 2;;
     --sync) SYNC=$2; shift 2;; --rate) RATE=$2; shift 2;; --checkpoint) CKPT=$2; shift 2;;
     --out) OUT=$2; shift 2;; --label) LABEL=$2; shift 2;; --no-record) RECORD=0; shift;;
-    --serial-prefix) SERIAL_PREFIX=$2; shift 2;;
+    --serial-prefix) SERIAL_PREFIX=$2; shift 2;; --link) LINK=$2; shift 2;;
     -h|--help) sed -n 2,13p "$0"; exit 0;;
     *) echo "run_graph.sh: unknown argument $1 (see --help)" >&2; exit 2;;
   esac
 done
 [ -n "$CKPT" ] || { echo "run_graph.sh: --checkpoint DIR is required" >&2; exit 2; }
 case $MODE in sim|hw) ;; *) echo "run_graph.sh: --mode sim or hw, not $MODE" >&2; exit 2;; esac
+case $LINK in sim|serial) ;; *) echo "run_graph.sh: --link sim or serial, not $LINK" >&2; exit 2;; esac
+if [ "$LINK" = serial ]; then
+  [ "$MODE" = sim ] || { echo "run_graph.sh: --link serial is for --mode sim (hw uses the real Arduinos)" >&2; exit 2; }
+  [ "${SYNC:-realtime}" = realtime ] || { echo "run_graph.sh: --link serial needs --sync realtime (the MCUs keep their own time)" >&2; exit 2; }
+  SYNC=realtime
+fi
+SYNC=${SYNC:-lockstep}
 LABEL=${LABEL:-$COMM}
 # shellcheck disable=SC1091
 set +u; . "$ROOT/scripts/env.sh"; set -u
@@ -64,12 +75,27 @@ if [ "$MODE" = sim ]; then
     -p comm:="$COMM" -p mode:="$SYNC" -p rate_hz:="$RATE" -p seed:="$SEED" \
     -p block:="$EPISODES" -p episodes:="$EPISODES" -p summary_path:="$SUMMARY"
 fi
+POLICY_EXTRA=()
+if [ "$LINK" = serial ]; then  # firmware in the loop: simulated MCUs on ptys, gates from the sim
+  make -s -C "$ROOT/ros2_ws/src/owc_hw/firmware" all sim
+  PORTS="$OUT.mcu"; rm -rf "$PORTS"
+  start bridge owc_hw mcu_bridge_node --ros-args -p n_robots:="$ROBOTS" -p links_dir:="$PORTS"
+  for ((t = 0; t < 100; t++)); do [ -e "$PORTS/robot$((ROBOTS - 1))" ] && break; sleep 0.2; done
+  [ -e "$PORTS/robot$((ROBOTS - 1))" ] || { echo "[run_graph] MCU bridge did not start:"; tail -n 5 "$LOGS/bridge.log"; stop_all; exit 1; }
+  SERIAL_PREFIX="$PORTS/robot"
+fi
+if [ "$LINK" = serial ] || [ "$MODE" = hw ]; then
+  # the Arduinos send 2 kbit/s: 200 ms slots, one beacon per robot every ROBOTS * 0.2 s
+  POLICY_EXTRA=(-p frame_max_age_s:="$(python -c "print($ROBOTS * 0.2 + 0.1)")")
+fi
 for ((i = 0; i < ROBOTS; i++)); do
   ns=(-r "__ns:=/robot$i")
   if [ "$MODE" = hw ]; then
     start "toio$i" owc_hw toio_node --ros-args "${ns[@]}"
     start "camera$i" owc_hw camera_node --ros-args "${ns[@]}"
-    link=(-p link:=serial -p serial_port:="$SERIAL_PREFIX$i")
+    link=(-p link:=serial -p serial_port:="$SERIAL_PREFIX$i" -p slot_ms:=200.0)
+  elif [ "$LINK" = serial ]; then
+    link=(-p link:=serial -p serial_port:="$SERIAL_PREFIX$i" -p slot_ms:=200.0)
   else
     link=(-p link:=sim)
   fi
@@ -77,16 +103,16 @@ for ((i = 0; i < ROBOTS; i++)); do
   start "transceiver$i" owc_hw transceiver_node --ros-args "${ns[@]}" -p n_slots:="$ROBOTS" \
     -p mode:="$SYNC" "${link[@]}"
   start "policy$i" owc_policy policy_node --ros-args "${ns[@]}" -p checkpoint:="$CKPT" \
-    -p mode:="$SYNC"
+    -p mode:="$SYNC" "${POLICY_EXTRA[@]}"
 done
-echo "[run_graph] $MODE graph: $ROBOTS robots, $TASK, comm $COMM, $SYNC, checkpoint $CKPT" \
+echo "[run_graph] $MODE graph (link $LINK): $ROBOTS robots, $TASK, comm $COMM, $SYNC, checkpoint $CKPT" \
      "(domain $ROS_DOMAIN_ID, logs $LOGS)"
 
 if [ "$MODE" = sim ]; then
   # the sim node exits 0 after --episodes episodes; any node dying early is an error
   SIM_PID=${PIDS[$SIM_PID_INDEX]}
   while kill -0 "$SIM_PID" 2>/dev/null && [ $INTERRUPTED = 0 ]; do
-    for n in "$LOGS"/policy*.log "$LOGS"/transceiver*.log "$LOGS"/linescan*.log; do
+    for n in "$LOGS"/policy*.log "$LOGS"/transceiver*.log "$LOGS"/linescan*.log "$LOGS"/bridge*.log; do
       if grep -q "bad parameter" "$n" 2>/dev/null; then
         echo "[run_graph] $(basename "$n" .log) did not start:"; tail -n 3 "$n"; stop_all; exit 2
       fi

@@ -49,7 +49,7 @@ def _reset(node, dirs):
     assert client.wait_for_service(timeout_sec=60.0)
     fut = client.call_async(ResetWorld.Request(seed=-1, robot_x=[-0.3, 0.3], robot_y=[0.0, 0.0],
                                                robot_view_direction=dirs, **LM))
-    assert spin_until(node, fut.done, timeout=10.0)
+    assert spin_until(node, fut.done, timeout=30.0)   # the first reset builds placements
     assert fut.result().success, fut.result().message
     node.destroy_client(client)
 
@@ -70,6 +70,8 @@ def test_graph_delivers_only_in_view_pairs(hw_graph, ros_node):
     bea = Beacons(ros_node)
     assert spin_until(ros_node, lambda: all(p.get_subscription_count() for p in bea.pubs.values()),
                       timeout=60.0), hw_graph["tx0"].output()[-1500:]
+    # the sim node is up (its first state published) before the first reset request
+    assert spin_until(ros_node, lambda: bool(links), timeout=60.0), hw_graph["sim"].output()
 
     def phase(dirs, want_links, want_senders, n=3, timeout=20.0):
         _reset(ros_node, dirs)
