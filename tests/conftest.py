@@ -55,3 +55,13 @@ def ros_node(ros_context, request):
     node = ros_context.create_node("test_" + request.node.name.replace("[", "_").replace("]", "")[:40])
     yield node
     node.destroy_node()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _no_orphan_nodes():
+    """At the end of the run, stop any node process a test started and did not stop (a failed
+    or timed-out test); module-scoped graphs stay up for all of their module's tests."""
+    yield
+    import ros_helpers
+
+    ros_helpers.stop_all()

@@ -6,6 +6,7 @@ discovery limited to this host.
 """
 from __future__ import annotations
 
+import atexit
 import fcntl
 import os
 import signal
@@ -16,6 +17,21 @@ from typing import Callable, Sequence
 
 REPO = Path(__file__).resolve().parents[1]
 _domain_lock = None
+_started: list["NodeProcess"] = []  # every node process of this test run (stop_all cleans up)
+
+
+def stop_all() -> None:
+    """Stop every node process a test started and left running (a failed or timed-out test):
+    no orphaned node may outlive the test run and load the machine or answer the next run."""
+    for node in list(_started):
+        try:
+            node.stop(timeout=3.0)
+        except Exception:  # noqa: BLE001 - best effort at teardown
+            pass
+    _started.clear()
+
+
+atexit.register(stop_all)
 
 
 def claim_domain() -> int:
@@ -71,6 +87,7 @@ class NodeProcess:
         self._log = open(self.log_path, "w")
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
                                      start_new_session=True)
+        _started.append(self)
 
     @classmethod
     def script(cls, path: Path, args: Sequence[str] = (), log_dir: Path | None = None) -> "NodeProcess":
@@ -82,6 +99,7 @@ class NodeProcess:
         self._log = open(self.log_path, "w")
         self.proc = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT,
                                      start_new_session=True)
+        _started.append(self)
         return self
 
     def output(self) -> str:
@@ -96,6 +114,8 @@ class NodeProcess:
 
     def stop(self, timeout: float = 5.0) -> int:
         """SIGINT (what Ctrl-C sends), then SIGKILL if the node does not go."""
+        if self in _started:
+            _started.remove(self)
         if self.proc.poll() is None:
             os.killpg(self.proc.pid, signal.SIGINT)
             try:
@@ -103,6 +123,11 @@ class NodeProcess:
             except subprocess.TimeoutExpired:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(timeout=timeout)
+        else:
+            try:  # the leader is gone; children of its group may not be
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
         self._log.close()
         return self.proc.returncode
 
