@@ -35,6 +35,8 @@ def trajectories(mcap_path: str) -> List[dict]:
     poses = []
     for m in read_ros2_messages(mcap_path):
         topic, msg = m.channel.topic, m.ros_msg
+        if not hasattr(msg, "header"):
+            continue  # /rosout, /owc/links: not part of the trajectories
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         if topic == "/episode":
             if msg.step == 0 and (not episodes or episodes[-1]["id"] != msg.episode):
