@@ -121,3 +121,24 @@ def test_bad_parameters_are_named(cls, values, name):
     with pytest.raises(ParamError, match=name):
         from_values(cls, values)
     assert from_values(SimParams, {"fov_deg": 90}).fov_deg == 90.0  # int for a float: fine
+
+
+@pytest.mark.ros
+def test_mcap_recording_reads_back_with_its_definitions(tmp_path):
+    from mcap_ros2.reader import read_ros2_messages
+    from owc_msgs.msg import OwcFrame
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import Image
+
+    from owc_sim.mcap_record import McapRecorder
+
+    rec = McapRecorder(str(tmp_path / "t.mcap"))
+    rec.add_topic("/robot0/owc/rx", "owc_msgs/msg/OwcFrame")
+    rec.add_topic("/robot0/camera/image", "sensor_msgs/msg/Image")
+    rec.write("/robot0/owc/rx", serialize_message(OwcFrame(sender_id=2, topology=[True, False])), 1)
+    rec.write("/robot0/camera/image", serialize_message(Image(height=1, width=1, encoding="rgb8",
+                                                             step=3, data=[1, 2, 3])), 2)
+    rec.close()
+    got = [(m.channel.topic, m.ros_msg) for m in read_ros2_messages(str(tmp_path / "t.mcap"))]
+    assert got[0][1].sender_id == 2 and list(got[0][1].topology) == [True, False]
+    assert bytes(got[1][1].data) == b"\x01\x02\x03" and got[1][1].encoding == "rgb8"
