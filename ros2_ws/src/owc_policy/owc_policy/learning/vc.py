@@ -9,9 +9,10 @@ Search (one batched pass for all agents and all 36 candidates):
    each *distinct* (agent, S-hat) pair once; candidates with the same prediction share a score.
    This is what makes a 10K-episode evaluation with the paper-size g affordable on a CPU.
 3. theta = argmax_k g; ties (the ~FOV-wide arc of angles that predict the same view) go to the
-   candidate whose binarised prediction f is most sure of (the centre of that arc: facing the
-   entity), via a 1e-3 x mean log-likelihood tie-break term that never reorders distinct g
-   values by more than 1e-3.
+   candidate nearest the circular mean of the tied set: the middle of the arc, i.e. facing the
+   entity whose visibility g rewards. (A first version broke ties by f's confidence; measured
+   on a 20K-step checkpoint only ~35% of the chosen directions then pointed within 15 deg
+   of a landmark.)
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ import torch.nn.functional as F
 
 from .networks import FNet, GNet
 
-TIE_BREAK = 1e-3
+TIE_EPS = 1e-6
 
 
 def candidate_angles(n_directions: int, device=None) -> torch.Tensor:
@@ -79,6 +80,19 @@ def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_sc
     first = g.first_hist(hist_g)                                       # [N, H]
     q_u = torch.sigmoid(g.from_first(first[rows], pat))                # [U]
     q = q_u[inv].reshape(n, k)
-    conf = torch.log(torch.where(bits, p, 1 - p).clamp_min(1e-6)).mean(-1)  # [N, K] <= 0
-    best = torch.argmax(q + TIE_BREAK * conf / (1.0 + conf.abs().max()), dim=1)
+    best = arc_centre(q)
     return (best, q) if return_scores else best
+
+
+def arc_centre(q: torch.Tensor) -> torch.Tensor:
+    """Index of the highest score; among equal best scores (candidates whose predicted view is
+    the same, an arc of about one FOV around the entity that makes it best) the candidate
+    nearest the circular mean of that set, i.e. facing the middle of the arc. q [N, K]."""
+    n, k = q.shape
+    ang = candidate_angles(k, q.device)
+    mask = q >= q.max(1, keepdim=True).values - TIE_EPS
+    c = (mask * torch.cos(ang)).sum(1)
+    s = (mask * torch.sin(ang)).sum(1)
+    phi = torch.where(c * c + s * s > 1e-6, torch.atan2(s, c), torch.zeros_like(c))
+    dist = torch.remainder(ang[None] - phi[:, None] + math.pi, 2 * math.pi) - math.pi
+    return torch.where(mask, dist.abs(), torch.full_like(dist, 10.0)).argmin(1)
