@@ -1,14 +1,17 @@
 """Env-steps/s of owc_sim.core simple_spread (N = 3, OWC, 64-pixel scans over 100 deg for every
 agent every step) at B = 1, 64, 1024, 4096, against MPE2 simple_spread_v3 (B = 1) and VMAS
-simple_spread (B = 1024, no camera). One CPU thread for everyone. Last line: one JSON object.
+simple_spread (B = 1024, no camera). One CPU thread for everyone. Each figure is the median
+of --repeats timed runs of --seconds each (the machine is shared: single runs are noisy). The
+goals printed: owc_b1 >= 10x mpe2_b1, owc_b1024 >= vmas_b1024. Last line: one JSON object.
 
-    .venv/bin/python benchmarks/sim_throughput.py [--seconds 2]
+    .venv/bin/python benchmarks/sim_throughput.py [--seconds 2] [--repeats 3]
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -84,17 +87,22 @@ def bench_vmas(batch: int, seconds: float) -> float:
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--seconds", type=float, default=2.0)
+    p.add_argument("--repeats", type=int, default=3)
     args = p.parse_args()
+
+    def median(fn) -> int:
+        return round(statistics.median(fn() for _ in range(max(1, args.repeats))))
+
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, 1 thread, numba kernels: {kernels.HAVE_NUMBA}")
     res: dict = {}
     for b in (1, 64, 1024, 4096):
-        res[f"owc_b{b}"] = round(bench_owc(b, args.seconds))
+        res[f"owc_b{b}"] = median(lambda: bench_owc(b, args.seconds))
         print(f"owc_sim simple_spread OWC B={b:5d}: {res[f'owc_b{b}']:>10} env-steps/s")
     for key, fn in (("mpe2_b1", lambda: bench_mpe2(args.seconds)),
                     ("vmas_b1024", lambda: bench_vmas(1024, args.seconds))):
         try:
-            res[key] = round(fn())
+            res[key] = median(fn)
             print(f"{key:>10}: {res[key]:>10} env-steps/s")
         except Exception as exc:  # report exactly why a reference could not run
             res[key] = None
@@ -104,6 +112,10 @@ def main() -> None:
         res["ratio_b1024_vs_vmas"] = round(res["owc_b1024"] / res["vmas_b1024"], 3)
     if res.get("mpe2_b1"):
         res["ratio_b1_vs_mpe2"] = round(res["owc_b1"] / res["mpe2_b1"], 2)
+    for key, goal, text in (("ratio_b1_vs_mpe2", 10.0, "B=1 vs MPE2 (goal >= 10x)"),
+                            ("ratio_b1024_vs_vmas", 1.0, "B=1024 vs VMAS (goal >= 1x)")):
+        if key in res:
+            print(f"{text}: {res[key]}x -> {'met' if res[key] >= goal else 'NOT met'}")
     print(json.dumps(res))
 
 

@@ -8,16 +8,23 @@ from __future__ import annotations
 import math
 from typing import Dict, Optional, Sequence, Tuple, Union
 
+import numpy as np
 import torch
 
 from .camera import cast_rays, owc_links, scans_from_hits, topology_from_hits
 from . import kernels
 from .config import EnvConfig
+from .fast import FastPath
 from .observation import History, Observation, frame_fields
 from .scenarios import SCENARIOS
 from .world import World
 
 Index = Union[None, int, Sequence[int], torch.Tensor]
+
+# The fused path wins below this batch size (one call instead of ~60: 5-8x at B = 1); above it
+# the unfused numba path is as fast or faster (measured on the 2-core CI machine, B = 256 about
+# even, B = 1024 unfused ~25 % faster), so it stays the default there.
+FUSED_MAX_BATCH = 256
 
 
 class BatchedEnv:
@@ -34,9 +41,16 @@ class BatchedEnv:
         self.history = History(cfg.history)
         self._hit: Optional[torch.Tensor] = None  # [B, A, W] entity index per pixel
         self._heard: Optional[torch.Tensor] = None  # [B, A, A] bool
-        # numba kernels on CPU (see kernels.py); the torch reference otherwise.
+        # numba kernels on CPU (see kernels.py); the torch reference otherwise. With numba,
+        # ``fused`` runs each step / reset as one kernel call (fast.py; default up to
+        # FUSED_MAX_BATCH envs); False runs the unfused numba path (torch glue + separate
+        # kernels). Both give the same numbers up to float rounding (tests/test_sim_fast.py)
+        # and may be switched at any time.
         self.use_numba = kernels.HAVE_NUMBA and self.device.type == "cpu"
         self.world.use_numba = self.use_numba
+        self.fused = self.use_numba and cfg.batch_size <= FUSED_MAX_BATCH
+        self._fast = FastPath(self) if self.use_numba else None
+        self._fast_owns = False  # the fused path holds the history (its last observation)
 
     # -- static description (contract names) ------------------------------------------
     batch_size = property(lambda self: self.cfg.batch_size)
@@ -64,6 +78,9 @@ class BatchedEnv:
     # -- reset ----------------------------------------------------------------------------
     def reset(self, env_index: Index = None) -> Observation:
         """Random placement of all envs (None) or the chosen ones; returns the observation."""
+        if self._use_fast():
+            idx = None if env_index is None else self._index(env_index).numpy()
+            return self._fast.reset(idx, place=True)
         idx = self._index(env_index)
         self.scenario.reset_world_at(self.world, idx, self.generator)
         return self._after_reset(idx)
@@ -91,7 +108,23 @@ class BatchedEnv:
     def _as(self, x) -> torch.Tensor:
         return torch.as_tensor(x, dtype=torch.float32, device=self.device)
 
+    def _use_fast(self) -> bool:
+        """True if the fused path runs now; hands the history over between the paths."""
+        if self.fused and self.use_numba and self._fast is not None:
+            if not self._fast_owns:
+                self._fast.adopt_history(self.history.buf)
+                self._fast_owns = True
+            self._hit = None
+            return True
+        if self._fast_owns:
+            self.history.buf = self._fast.history_dict()
+            self._hit = self.hits
+            self._fast_owns = False
+        return False
+
     def _after_reset(self, idx: torch.Tensor) -> Observation:
+        if self._use_fast():
+            return self._fast.reset(idx.cpu().numpy(), place=False)
         w = self.world
         mask = self._mask(idx)
         w.steps = torch.where(mask, torch.zeros_like(w.steps), w.steps)
@@ -109,6 +142,13 @@ class BatchedEnv:
         if action.shape != (self.batch_size, self.n_agents, 2):
             raise ValueError(f"action shape {tuple(action.shape)} != "
                              f"{(self.batch_size, self.n_agents, 2)} [B, A, (theta, s)]")
+        if self._use_fast():
+            if action.requires_grad:
+                action = action.detach()
+            act = action.numpy()
+            if not act.flags.c_contiguous:
+                act = np.ascontiguousarray(act)
+            return self._fast.step(act)
         self.world.apply_action(action)
         reward = self.scenario.reward(self.world)
         info = self.scenario.info(self.world)
@@ -162,6 +202,8 @@ class BatchedEnv:
     @property
     def hits(self) -> torch.Tensor:
         """[B, A, W] entity index seen by each pixel now (n_entities = background)."""
+        if self._fast_owns and self._hit is None:
+            self._hit = torch.from_numpy(self._fast.hits.astype(np.int64))
         return self._hit
 
 

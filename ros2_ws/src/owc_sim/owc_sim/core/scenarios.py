@@ -8,12 +8,12 @@ collision penalty in simple_spread, as MPE's local term); the adversary has its 
 from __future__ import annotations
 
 import math
-from typing import Dict, Optional
+from typing import Dict
 
 import torch
 
 from .config import EnvConfig
-from .world import EntitySpec, World
+from .world import EntitySpec, StateField, World
 
 
 def _uniform(n: int, shape, low: float, high: float, gen: torch.Generator,
@@ -25,10 +25,11 @@ class Scenario:
     """Base: subclasses fill make_world, reward and info; placement is shared."""
     landmark_range = 1.0   # landmarks drawn uniformly in [-r, r]^2 m
     obstacle_range = 0.9
+    ever = StateField()  # [B] bool episode flag (captured / reached), None before a reset
 
     def __init__(self, cfg: EnvConfig) -> None:
         self.cfg = cfg
-        self.ever: Optional[torch.Tensor] = None  # [B] bool episode flag (captured / reached)
+        self.ever = None
 
     def make_world(self) -> EntitySpec:
         raise NotImplementedError

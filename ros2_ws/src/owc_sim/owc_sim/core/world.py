@@ -39,6 +39,38 @@ def make_palette(kinds: List[str]) -> torch.Tensor:
     return torch.tensor(out, dtype=torch.float32) / 255.0
 
 
+class StateField:
+    """A torch-tensor attribute of the simulation state (World.pos, Scenario.ever, ...).
+
+    Callers get and set torch tensors exactly as with a plain attribute. The fused numba path
+    (fast.py) keeps the value as a numpy array instead and updates it in place; the tensor
+    is then made (zero-copy, ``torch.from_numpy``) only when someone reads the attribute, and
+    an array that was handed out that way is never written again (the next step writes a new
+    one), so a tensor a caller holds keeps its values, as when every step made new tensors.
+    """
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.t, self.n = "_t_" + name, "_n_" + name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        d = obj.__dict__
+        t = d.get(self.t)
+        if t is None:
+            n = d.get(self.n)
+            if n is None:
+                return None
+            t = d[self.t] = torch.from_numpy(n)
+        d["_exposed"] = True
+        return t
+
+    def __set__(self, obj, value) -> None:
+        d = obj.__dict__
+        d[self.t], d[self.n] = value, None
+        d["_exposed"] = True
+
+
 @dataclass
 class EntitySpec:
     """What a scenario declares: one row per entity, fixed order."""
@@ -51,6 +83,10 @@ class EntitySpec:
 
 class World:
     """State of B environments. Shapes: B envs, A agents, E entities."""
+    pos = StateField()       # [B, E, 2] m
+    view_dir = StateField()  # [B, A] rad
+    steps = StateField()     # [B] long
+    contact = StateField()   # [B, A, E] bool, touched this step
 
     def __init__(self, spec: EntitySpec, batch_size: int, half_size: float,
                  contact_iterations: int, device: torch.device) -> None:
@@ -71,11 +107,11 @@ class World:
         self.max_distance = torch.tensor(spec.max_distance, dtype=torch.float32,
                                          device=device)  # [A] m
         a = self.n_agents
-        self.pos = torch.zeros(batch_size, self.n_entities, 2, device=device)  # [B, E, 2] m
-        self.view_dir = torch.zeros(batch_size, a, device=device)  # [B, A] rad
-        self.steps = torch.zeros(batch_size, dtype=torch.long, device=device)  # [B]
+        self.pos = torch.zeros(batch_size, self.n_entities, 2, device=device)
+        self.view_dir = torch.zeros(batch_size, a, device=device)
+        self.steps = torch.zeros(batch_size, dtype=torch.long, device=device)
         self.contact = torch.zeros(batch_size, a, self.n_entities, dtype=torch.bool,
-                                   device=device)  # [B, A, E] touched this step
+                                   device=device)
         # Contact pairs: agent i vs entity m, both colliding, m != i. Pushing weight: half
         # the overlap when both can move, all of it when m is fixed.
         idx = torch.arange(self.n_entities, device=device)

@@ -1,0 +1,181 @@
+"""The fused numba path (core/fast.py: one kernel call per step / reset) against the unfused
+numba path (bit for bit) and the torch reference (within float tolerance), on random rollouts
+of every task and comm mode, with resets of chosen envs; and its tensors stay fresh."""
+import math
+
+import pytest
+import torch
+
+from owc_sim.core import TASKS, EnvConfig, kernels, make_env
+
+pytestmark = pytest.mark.skipif(not kernels.HAVE_NUMBA, reason="numba not installed")
+
+COMMS = [("owc", {}), ("full", {}), ("none", {}), ("owc", dict(owc_ber=0.002)),
+         ("owc", dict(owc_max_range=0.8, rx_fov_deg=140.0))]
+
+
+def _pair(task, comm, extra, batch, seed=2, **kw):
+    """(fused env, other env) with the same config and seed."""
+    cfg = dict(task=task, comm=comm, batch_size=batch, seed=seed, max_steps=6, **extra, **kw)
+    fused, other = make_env(EnvConfig(**cfg)), make_env(EnvConfig(**cfg))
+    assert fused.fused and fused.use_numba
+    return fused, other
+
+
+def _act(env, g):
+    b, a = env.batch_size, env.n_agents
+    return torch.stack([torch.rand(b, a, generator=g) * 8 * math.pi - 4 * math.pi,
+                        torch.rand(b, a, generator=g) * 0.4 - 0.05], -1)
+
+
+def _equal(x, y, where):
+    for name, value in x.to_dict().items():
+        ref = getattr(y, name)
+        assert value.dtype == ref.dtype and value.shape == ref.shape, (where, name)
+        assert torch.equal(value, ref), (where, name)
+
+
+def _same_state(e1, e2, where):
+    w1, w2 = e1.world, e2.world
+    for name in ("pos", "view_dir", "steps", "contact"):
+        assert torch.equal(getattr(w1, name), getattr(w2, name)), (where, name)
+    assert torch.equal(e1.hits, e2.hits), where
+    assert torch.equal(e1.scenario.ever, e2.scenario.ever), where
+    assert torch.equal(e1.generator.get_state(), e2.generator.get_state()), where
+
+
+def _resync(src, dst, obs):
+    """Make dst's state and history src's (after a step whose motion used trig)."""
+    for name in ("pos", "view_dir"):
+        setattr(dst.world, name, getattr(src.world, name).clone())
+    dst.history.buf = {k: getattr(obs, k).clone()
+                       for k in ("scans", "topology", "heard", "comm_pos", "comm_dir")}
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("comm, extra", COMMS)
+def test_fused_equals_unfused_numba_bit_for_bit(task, comm, extra):
+    # The unfused path moves with torch's sin/cos (SLEEF) and takes reward distances with
+    # torch.sqrt (not correctly rounded at vector width); the fused one uses libm sinf / cosf
+    # and IEEE sqrt: up to 1 ulp apart. Steps that only turn (s = 0) must agree bit for bit in
+    # observation, state, done and RNG use (rewards / float info to 1 ulp); steps that move
+    # agree to float rounding, then ref is resynced.
+    fused, ref = _pair(task, comm, extra, batch=3)
+    ref.fused = False
+    g = torch.Generator().manual_seed(7)
+    _equal(fused.reset(), ref.reset(), "reset")
+    for k in range(16):
+        if k == 6:  # hand over to the unfused path and back mid-episode
+            fused.fused = False
+        if k == 8:
+            fused.fused = True
+        act = _act(fused, g)
+        moves = k % 2 == 1
+        if not moves:
+            act[..., 1] = 0.0
+        o1, r1, d1, i1 = fused.step(act)
+        o2, r2, d2, i2 = ref.step(act)
+        if moves:
+            assert torch.allclose(o1.pos, o2.pos, atol=1e-6), k
+            _resync(fused, ref, o1)
+            continue
+        _equal(o1, o2, k)
+        assert r1.dtype == r2.dtype and torch.allclose(r1, r2, rtol=0, atol=1e-6), k
+        assert torch.equal(d1, d2), k
+        assert i1.keys() == i2.keys()
+        for key in i1:
+            assert i1[key].dtype == i2[key].dtype, (k, key)
+            assert torch.allclose(i1[key].float(), i2[key].float(), rtol=0, atol=1e-6), (k, key)
+        _same_state(fused, ref, k)
+        if bool(d1.any()):
+            _equal(fused.reset(env_index=[0, 2]), ref.reset(env_index=[0, 2]), ("reset", k))
+    a = fused.n_agents
+    place = dict(agent_pos=torch.rand(1, a, 2) - 0.5, agent_dir=torch.zeros(1, a),
+                 landmark_pos=torch.rand(1, fused.n_entities - a, 2) - 0.5)
+    _equal(fused.reset_world_at(1, **place), ref.reset_world_at(1, **place), "reset_world_at")
+    _same_state(fused, ref, "reset_world_at")
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("comm, extra", COMMS)
+def test_fused_reset_of_chosen_envs_equals_unfused(task, comm, extra):
+    # No trig in placement: equal bit for bit at any B (same draws, same contact passes).
+    fused, ref = _pair(task, comm, extra, batch=9, seed=5)
+    ref.fused = False
+    _equal(fused.reset(), ref.reset(), "reset")
+    _same_state(fused, ref, "reset")
+    for idx in ([3], [0, 8, 4], torch.tensor([2, 2]), []):
+        _equal(fused.reset(env_index=idx), ref.reset(env_index=idx), idx)
+        _same_state(fused, ref, idx)
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("comm, extra", COMMS[:3])
+def test_fused_matches_torch_reference(task, comm, extra):
+    fused, ref = _pair(task, comm, extra, batch=16)
+    ref.use_numba = ref.world.use_numba = False
+    g = torch.Generator().manual_seed(11)
+    o1, o2 = fused.reset(), ref.reset()
+    ref.world.pos, ref.world.view_dir = fused.world.pos.clone(), fused.world.view_dir.clone()
+    for k in range(12):
+        if k in (4, 9):  # reset chosen envs of both, then keep the two in lock step
+            fused.reset(env_index=[1, 7, 12])
+            ref.reset(env_index=[1, 7, 12])
+            ref.world.pos = fused.world.pos.clone()
+        act = _act(fused, g)
+        o1, r1, d1, i1 = fused.step(act)
+        o2, r2, d2, i2 = ref.step(act)
+        assert torch.allclose(fused.world.pos, ref.world.pos, atol=1e-5), k
+        assert torch.allclose(o1.view_dir, o2.view_dir, atol=1e-5), k
+        assert torch.equal(fused.world.contact, ref.world.contact), k
+        assert torch.equal(d1, d2) and torch.equal(fused.world.steps, ref.world.steps), k
+        assert (fused.hits == ref.hits).float().mean() > 0.999, k
+        assert (o1.scans == o2.scans).all(-1).float().mean() > 0.999, k
+        assert torch.equal(o1.heard[:, :, -1], o2.heard[:, :, -1]), k
+        assert torch.allclose(r1, r2, atol=1e-4), k
+        for key in i1:
+            assert torch.allclose(i1[key].float(), i2[key].float(), atol=1e-4), (k, key)
+        ref.world.pos = fused.world.pos.clone()
+        ref.world.view_dir = fused.world.view_dir.clone()
+
+
+def _tensors(out):
+    """Every tensor of a reset (Observation) or step (obs, reward, done, info) result."""
+    if not isinstance(out, tuple):
+        return list(out.to_dict().values())
+    obs, rew, done, info = out
+    return list(obs.to_dict().values()) + [rew, done] + list(info.values())
+
+
+@pytest.mark.parametrize("batch", [1, 700])
+def test_returned_tensors_are_never_overwritten(batch):
+    env = make_env(EnvConfig(task="predator_prey", batch_size=batch, max_steps=5))
+    env.fused = True  # B = 700: one step per output block, blocks recycled
+    g = torch.Generator().manual_seed(0)
+    kept = [_tensors(env.reset())]
+    world_pos = env.world.pos
+    world_copy = world_pos.clone()
+    for k in range(300):  # several output blocks, recycled ones included
+        out = env.step(_act(env, g))
+        if k % 37 == 0:
+            kept.append(_tensors(out))
+        if bool(out[2].all()):
+            out = env.reset()
+            if k % 41 == 0:
+                kept.append(_tensors(out))
+        if k == 150:
+            snap = [[t.clone() for t in ts] for ts in kept]
+            n_kept = len(kept)
+    assert torch.equal(world_pos, world_copy)  # a held world tensor keeps its values
+    for ts, ref in zip(kept[:n_kept], snap):
+        assert all(torch.equal(t, r) for t, r in zip(ts, ref))
+
+
+def test_world_state_writes_reach_the_fused_step():
+    env = make_env(EnvConfig(task="simple_spread", batch_size=2))
+    env.reset()
+    env.world.pos[0, 0] = torch.tensor([0.5, 0.5])  # in place, as with a plain tensor
+    env.world.view_dir = torch.zeros(2, 3)           # replaced
+    obs, _, _, _ = env.step(torch.zeros(2, 3, 2))
+    assert obs.pos[0, 0].tolist() == [0.5, 0.5]
+    assert obs.view_dir.abs().max() == 0.0
