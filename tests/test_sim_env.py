@@ -125,3 +125,22 @@ def test_unknown_option_raises():
         EnvConfig.from_dict({"task": "simple_spread", "fov": 90})
     with pytest.raises(ValueError, match="action shape"):
         make_env(EnvConfig()).step(torch.zeros(1, 2, 2))
+
+
+@pytest.mark.parametrize("path", ["fused", "numba", "torch"])
+def test_reset_of_chosen_envs_leaves_the_others_alone(path):
+    """Resetting env 0 must not nudge envs 1..3, even when they hold residual overlaps."""
+    env = make_env(EnvConfig(task="simple_spread", batch_size=4, n_agents=3, comm="owc",
+                             seed=3))
+    if path != "fused":
+        env.fused = False
+    if path == "torch":
+        env.use_numba = env.world.use_numba = False
+    env.reset()
+    # Envs 1..3 hold overlapping agents (explicit placement does not separate them).
+    env.reset_world_at([1, 2, 3], agent_pos=[[0.0, 0.0], [0.05, 0.0], [0.0, 0.05]])
+    before = env.world.pos.clone()
+    env.reset(env_index=[0])
+    after = env.world.pos
+    assert torch.equal(after[1:], before[1:])
+    assert not torch.equal(after[0], before[0])

@@ -433,7 +433,7 @@ def reset_kernel(place, idx, u, lo, scale, pos_i, pos_o, dir_i, dir_o, steps_i, 
     """Reset of the envs in mask (BatchedEnv.reset / _after_reset on the numba path, fused).
     place: random placement of envs idx [n] from the uniform draws u (the scenario's order:
     agents [n,A,2], each fixed entity [n,2], view directions [n,A]; value lo + scale * u per
-    entity, lo/scale [E + 1], last = view direction), then contact passes over all envs."""
+    entity, lo/scale [E + 1], last = view direction), then contact passes over those envs."""
     n_b, n_a = dir_i.shape
     n_e = pos_i.shape[1]
     width = o_scans.shape[4]
@@ -457,8 +457,8 @@ def reset_kernel(place, idx, u, lo, scale, pos_i, pos_o, dir_i, dir_o, steps_i, 
             for i in range(n_a):
                 dir_o[idx[r], i] = lo[n_e] + scale[n_e] * u[off + r * n_a + i]
         shift = np.empty((n_a, 2))
-        for b in range(n_b):
-            _contact_env(pos_o[b], n_a, radius, pair, push, iters, half, shift)
+        for r in range(n):  # only the envs placed anew: the others must not move
+            _contact_env(pos_o[idx[r]], n_a, radius, pair, push, iters, half, shift)
     ux = np.empty(width)
     uy = np.empty(width)
     zbuf = np.empty(width)

@@ -49,7 +49,10 @@ class Scenario:
         world.pos = sub
         world.view_dir = world.view_dir.clone()
         world.view_dir[env_index] = _uniform(n, (a,), -math.pi, math.pi, gen, dev)
-        world.pos = world.resolve_contacts(world.pos)
+        # Separate overlaps only in the envs placed anew: the others must not move.
+        sub = world.pos.clone()
+        sub[env_index] = world.resolve_contacts(sub[env_index])
+        world.pos = sub
 
     def reset_flags(self, world: World, env_mask: torch.Tensor) -> None:
         if self.ever is None:
