@@ -284,9 +284,14 @@ def _observe_env(b, mode, pos, vdir, radius, palette, can_comm, co, so, ipar, fp
             h = one if heard[i, j] else zero
             for m in range(n_e):
                 o_topo[kk, b, i, tl, j, m] = h * stopo[j, m]
-            o_cpos[kk, b, i, tl, j, 0] = h * pos[j, 0]
-            o_cpos[kk, b, i, tl, j, 1] = h * pos[j, 1]
-            o_cdir[kk, b, i, tl, j] = h * vdir[j]
+            if i == j:  # own row exact, others as their beacon carried them
+                o_cpos[kk, b, i, tl, j, 0] = h * pos[j, 0]
+                o_cpos[kk, b, i, tl, j, 1] = h * pos[j, 1]
+                o_cdir[kk, b, i, tl, j] = h * vdir[j]
+            else:
+                o_cpos[kk, b, i, tl, j, 0] = h * _q_mm(pos[j, 0])
+                o_cpos[kk, b, i, tl, j, 1] = h * _q_mm(pos[j, 1])
+                o_cdir[kk, b, i, tl, j] = h * _q_angle(vdir[j])
     for i in range(n_a):  # history slots as flat runs (slot t of agent i is contiguous)
         for out, hist in ((o_scans[kk, b, i].reshape(-1), h_scans[pk, b, i].reshape(-1)),
                           (o_cpos[kk, b, i].reshape(-1), h_cpos[pk, b, i].reshape(-1))):
@@ -294,6 +299,21 @@ def _observe_env(b, mode, pos, vdir, radius, palette, can_comm, co, so, ipar, fp
         _slots(o_topo[kk, b, i].reshape(-1), h_topo[pk, b, i].reshape(-1), mode, n_t)
         _slots(o_heard[kk, b, i].reshape(-1), h_heard[pk, b, i].reshape(-1), mode, n_t)
         _slots(o_cdir[kk, b, i].reshape(-1), h_cdir[pk, b, i].reshape(-1), mode, n_t)
+
+
+@njit(cache=True)
+def _q_mm(x):
+    """observation.quantize_message for one coordinate (float64, round half to even)."""
+    return np.float32(round(np.float64(x) * 1000.0) / 1000.0)
+
+
+@njit(cache=True)
+def _q_angle(d):
+    """observation.quantize_message for one view direction."""
+    unit = math.pi / 32768.0
+    wrapped = (np.float64(d) + math.pi) % (2.0 * math.pi) - math.pi
+    units = (round(wrapped / unit) + 32768) % 65536 - 32768
+    return np.float32(units * unit)
 
 
 @njit(cache=True)

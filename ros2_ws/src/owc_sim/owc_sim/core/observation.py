@@ -5,12 +5,32 @@ observation (so a fresh episode looks like T identical frames, never zeros).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import Iterable, Optional, Sequence, Tuple
 
 import torch
 
 from .camera import topology_from_scan
+
+# What a received message carries is what the OWC beacon can carry (owc_hw.link.beacon):
+# positions in whole mm, view directions in units of pi/32768 rad. The core quantises received
+# values the same way so that a policy sees the same numbers in training and on the graph.
+MESSAGE_MM_PER_M = 1000.0  # position LSBs per m (whole mm)
+MESSAGE_ANGLE_UNIT = math.pi / 32768.0  # rad per LSB
+
+
+def quantize_message(pos: torch.Tensor, view_dir: torch.Tensor
+                     ) -> Tuple[torch.Tensor, torch.Tensor]:
+    """pos [..., 2] m, view_dir [...] rad -> the values a decoded beacon holds (float32).
+
+    Computed in float64 with round-half-even, exactly as the beacon codec does in Python.
+    """
+    q_pos = torch.round(pos.double() * MESSAGE_MM_PER_M) / MESSAGE_MM_PER_M
+    wrapped = torch.remainder(view_dir.double() + math.pi, 2.0 * math.pi) - math.pi
+    units = torch.round(wrapped / MESSAGE_ANGLE_UNIT)
+    units = torch.remainder(units + 32768.0, 65536.0) - 32768.0  # +pi is -pi
+    return q_pos.float(), (units * MESSAGE_ANGLE_UNIT).float()
 
 
 @dataclass
@@ -34,8 +54,13 @@ def frame_fields(scan: torch.Tensor, pos: torch.Tensor, view_dir: torch.Tensor,
     heard [B,A,A] -> (scan, V [B,A,A,M], heard, comm_pos [B,A,A,2], comm_dir [B,A,A])."""
     h = heard.to(torch.float32)
     topo = h[..., None] * self_topo[:, None, :, :]
-    comm_pos = h[..., None] * pos[:, None, :, :]
-    comm_dir = h * view_dir[:, None, :]
+    q_pos, q_dir = quantize_message(pos, view_dir)
+    own = torch.eye(pos.shape[1], dtype=torch.bool, device=pos.device)  # [A, A]
+    # own row exact, others as their beacon carried them
+    sent_pos = torch.where(own[None, :, :, None], pos[:, None, :, :], q_pos[:, None, :, :])
+    sent_dir = torch.where(own[None], view_dir[:, None, :], q_dir[:, None, :])
+    comm_pos = h[..., None] * sent_pos
+    comm_dir = h * sent_dir
     return scan, topo, heard, comm_pos, comm_dir
 
 
@@ -110,8 +135,10 @@ class ObservationBuilder:
         for j, p_j, d_j, s_j in messages:
             if j == self.index:
                 continue
-            all_pos[j] = torch.as_tensor(p_j, dtype=torch.float32).reshape(2)
-            all_dir[j] = float(d_j)
+            # idempotent on values that came through a beacon; quantises exact ones
+            q_pos, q_dir = quantize_message(torch.as_tensor(p_j, dtype=torch.float32).reshape(2),
+                                            torch.as_tensor(float(d_j), dtype=torch.float32))
+            all_pos[j], all_dir[j] = q_pos, q_dir
             all_s[j] = torch.as_tensor(s_j, dtype=torch.float32)
             heard[j] = True
         all_pos[self.index], all_dir[self.index], all_s[self.index] = pos_t, dir_t, s_i
