@@ -80,3 +80,20 @@ def test_cli_train_and_eval(tmp_path, capsys):
     assert json.loads(last)["episodes"] == 30 == res["episodes"]
     assert {"success_rate", "ci95", "mean_reward", "arrival_10", "arrival_20"} <= set(res)
     assert res["comm"] == "full" and res["method"] == "base"
+
+
+def test_one_robot_observation_gives_the_batched_action(tmp_path):
+    """The policy node's path (ObservationBuilder, A axis = one robot) acts as the batched env."""
+    from owc_sim.core import EnvConfig, ObservationBuilder, make_env
+    cfg = tiny(tmp_path, steps=160)
+    train(cfg, final_eval_episodes=0)
+    pol = ckpt.load_policy(tmp_path / cfg.run_name / "checkpoint")
+    env = make_env(EnvConfig(batch_size=1, comm="owc", seed=3))
+    obs = env.reset()
+    full = pol.act(obs)
+    for k in range(3):
+        ob = ObservationBuilder(k, 3, env.palette)
+        msgs = [(j, obs.pos[0, j], float(obs.view_dir[0, j]), obs.self_topology[0, j])
+                for j in range(3) if j != k and bool(obs.heard[0, k, -1, j])]
+        one = ob.update(obs.scans[0, k, -1], obs.pos[0, k], float(obs.view_dir[0, k]), msgs)
+        assert torch.allclose(pol.act(one, agents=[k])[0, 0], full[0, k], atol=1e-5)

@@ -46,8 +46,9 @@ def _params(*mods) -> List[nn.Parameter]:
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     with torch.no_grad():
-        for t, s in zip(target.parameters(), source.parameters()):
-            t.mul_(1 - tau).add_(s, alpha=tau)
+        t = list(target.parameters())
+        torch._foreach_mul_(t, 1 - tau)
+        torch._foreach_add_(t, list(source.parameters()), alpha=tau)
 
 
 class FGTrainer:
@@ -55,7 +56,7 @@ class FGTrainer:
 
     def __init__(self, cfg: TrainConfig, spec: EnvSpec, policy: Policy) -> None:
         self.cfg, self.spec, self.policy = cfg, spec, policy
-        self.opts = {ti: torch.optim.Adam(_params(t.f, t.g), lr=cfg.lr_fg)
+        self.opts = {ti: torch.optim.Adam(_params(t.f, t.g), lr=cfg.lr_fg, foreach=True)
                      for ti, t in enumerate(policy.teams) if t.method == "vc"}
 
     def update(self, buf: ReplayBuffer) -> Dict[str, float]:
@@ -104,8 +105,9 @@ class OffPolicyLearner:
         self.critic_opts, self.actor_opts = {}, {}
         for ti, t in enumerate(policy.teams):
             self.critic_opts[ti] = torch.optim.Adam(_params(t.encoder, t.lstm, t.critic),
-                                                    lr=cfg.lr_critic)
-            self.actor_opts[ti] = torch.optim.Adam(_params(t.actor), lr=cfg.lr_actor)
+                                                    lr=cfg.lr_critic, foreach=True)
+            self.actor_opts[ti] = torch.optim.Adam(_params(t.actor), lr=cfg.lr_actor,
+                                                   foreach=True)
         self.fg = FGTrainer(cfg, spec, policy)
         self.n_updates = 0
 
