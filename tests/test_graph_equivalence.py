@@ -78,9 +78,10 @@ def test_graph_reproduces_core_evaluator(ros_context, tmp_path):
     print(f"graph vs core: arrival_10 {100 * float(torch.tensor([r['covered'][10] for r in rows]).mean()):.1f}"
           f" / {res['arrival_10']:.1f}, arrival_20 {100 * float(torch.tensor([r['covered'][20] for r in rows]).mean()):.1f}"
           f" / {res['arrival_20']:.1f}; episodes with the same final positions: {float(close):.0%}")
-    # Beacons carry positions in mm and directions in pi/32768 rad (owc_hw.link.beacon), the
-    # core exact floats: with the random fixture that never changes an action, with a trained
-    # policy it can flip an f/g argmax in a few episodes, so only the rates are held to
-    # sampling error there.
+    # Received beacons hold the same quantised numbers in both (core.quantize_message); what is
+    # left is float arithmetic: the evaluator runs the networks on a batch of 20 envs, each
+    # policy node on a batch of 1, and a near-tie of the 36-angle f/g argmax can fall the other
+    # way. Seen with the shipped owc vc checkpoint: 90% of episodes end at the same positions.
+    # The random fixture never changes an action that way, so it is held per episode too.
     if ckpt == str(tmp_path / "small"):
         assert close >= 0.8, (gpos - final_pos).norm(dim=-1)
