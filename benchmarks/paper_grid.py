@@ -10,7 +10,8 @@ Grids (every cell = one training run + one batched evaluation of its final check
 
 Runs go to runs/grid/<cell>/ (train + eval.json); finished cells are skipped, so the command
 can be re-run to resume. ``--jobs`` runs execute at once, one torch thread each.
-``--only table1|fig6`` restricts the grid; ``--report`` only rebuilds the outputs.
+``--only table1|fig6|main`` restricts the grid; ``--report`` only rebuilds the outputs (from
+every finished cell of the chosen grid and seeds).
 """
 from __future__ import annotations
 
@@ -132,6 +133,25 @@ def aggregate(rows: List[Dict]) -> Dict:
     return out
 
 
+def random_baseline(task: str, episodes: int = 1000, seed: int = 12345) -> float:
+    """Success rate (%) of uniform random actions (theta in [-pi, pi), s in [0, S])."""
+    import math
+    sys.path[:0] = [str(REPO / "ros2_ws" / "src" / "owc_sim")]
+    import torch
+    from owc_sim.core import EnvConfig, make_env
+    torch.set_num_threads(1)
+    env = make_env(EnvConfig(task=task, batch_size=episodes, comm="owc", seed=seed))
+    env.reset()
+    g = torch.Generator().manual_seed(seed)
+    info = {}
+    for _ in range(env.cfg.max_steps):
+        a = env.n_agents
+        act = torch.stack([torch.rand(episodes, a, generator=g) * 2 * math.pi - math.pi,
+                           torch.rand(episodes, a, generator=g) * env.max_distance], -1)
+        _, _, _, info = env.step(act)
+    return 100 * float(info["success"].float().mean())
+
+
 def write_outputs(rows: List[Dict], args, command: str) -> None:
     res_dir = REPO / "results"
     res_dir.mkdir(exist_ok=True)
@@ -164,6 +184,9 @@ def write_outputs(rows: List[Dict], args, command: str) -> None:
             ours = f"{a['mean']:.1f} +- {a['ci']:.1f}" if a else "n/a"
             cellsv.append(f"{ours} / {p[0]} +- {p[1]}")
         lines.append(f"| {NAMES[algo]} | " + " | ".join(cellsv) + " |")
+    rnd = {t: random_baseline(t) for t in ("simple_spread", "predator_prey", "keep_away")}
+    lines += ["", "Reference, uniform random actions (1000 episodes): " + ", ".join(
+        f"{t} {v:.1f}%" for t, v in rnd.items()) + "."]
     lines += ["", "Fig. 6 cells (MADDPG), success rate % (simple_spread: landmarks covered at "
               "step 20; predator_prey: adversary captured; keep_away: adversary kept off "
               "the target):", "", "| task | case | full | owc | none |", "|---|---|---|---|---|"]
@@ -231,24 +254,26 @@ def main() -> None:
                    help="steps of the 6 MADDPG simple_spread cells (default --steps)")
     p.add_argument("--main-episodes", type=int, default=None,
                    help="evaluation episodes of those cells (default --episodes)")
-    p.add_argument("--only", choices=["all", "table1", "fig6"], default="all")
+    p.add_argument("--only", choices=["all", "table1", "fig6", "main"], default="all",
+                   help="main = the 6 MADDPG simple_spread cells")
     p.add_argument("--report", action="store_true", help="only rebuild the outputs")
     p.add_argument("--command", default=None, help="command line to record in table1.md")
     args = p.parse_args()
     command = args.command or "python benchmarks/paper_grid.py " + " ".join(sys.argv[1:])
-    jobs = [(c, s) for s in args.seeds for c in cells(args.only)]
+    pick = "all" if args.only == "main" else args.only
+    jobs = [(c, s) for s in args.seeds for c in cells(pick)
+            if args.only != "main" or is_main(c)]
     jobs.sort(key=lambda j: (not is_main(j[0]), j[1]))  # the claims' cells first
-    rows: List[Dict] = []
     if not args.report:
         with ThreadPoolExecutor(args.jobs) as ex:
             futs = [ex.submit(run_cell, c, s, args) for c, s in jobs]
-            for f in futs:
-                rows.append(f.result())
-    else:
-        for c, s in jobs:
-            ev = REPO / "runs" / "grid" / cell_name(c, s) / "eval.json"
-            if ev.exists():
-                rows.append(json.loads(ev.read_text()))
+        failed = [f.exception() for f in futs if f.exception() is not None]
+        for e in failed:
+            print(f"cell failed: {e}", flush=True)
+    # the outputs always cover every finished cell under runs/grid (all seeds, all runs)
+    rows: List[Dict] = [json.loads(p.read_text())
+                        for p in sorted((REPO / "runs" / "grid").glob("*/eval.json"))]
+    rows = [r for r in rows if "seed" in r]
     for r in rows:
         r.setdefault("adv_method", None)
         if r["task"] == "simple_spread" or r.get("adv_method") == r.get("method") and \
