@@ -199,6 +199,18 @@ def write_outputs(rows: List[Dict], args, command: str) -> None:
                 a = agg.get((task, "maddpg", comm, method, adv))
                 vals.append(f"{a['mean']:.1f} +- {a['ci']:.1f}" if a else "n/a")
             lines.append(f"| {task} | {label} | " + " | ".join(vals) + " |")
+    long_runs = [json.loads(p.read_text())
+                 for p in sorted((REPO / "runs" / "long").glob("*/eval.json"))]
+    if long_runs:
+        lines += ["", "Full-length runs (paper's 200K env steps, MADDPG, simple_spread, seed 0, "
+                  "10K evaluation episodes; `python -m owc_policy.learning.train --comm C "
+                  "--method M --steps 200000 --seed 0 --runs-dir runs/long`, the OWC + vc one "
+                  "by benchmarks/train_speed.py):", "",
+                  "| comm | method | success % | arrival step 10 % | mean reward |",
+                  "|---|---|---|---|---|"]
+        for r in sorted(long_runs, key=lambda r: (r["comm"], r["method"])):
+            lines.append(f"| {r['comm']} | {r['method']} | {r['success_rate']:.1f} +- "
+                         f"{r['ci95']:.1f} | {r['arrival_10']:.1f} | {r['mean_reward']:.2f} |")
     (res_dir / "table1.md").write_text("\n".join(lines) + "\n")
     plot_fig6(agg, res_dir / "fig6.png", steps, seeds)
 

@@ -118,7 +118,7 @@ def test_f_and_g_losses_fall_on_fixed_batch():
         opt.zero_grad()
         (lf + lg).backward()
         opt.step()
-    assert float(lf) < 0.5 * first[0] and float(lg) < 0.7 * first[1]
+    assert lf.item() < 0.5 * first[0] and lg.item() < 0.7 * first[1]
 
 
 def test_search_picks_angle_of_highest_g():
