@@ -86,7 +86,8 @@ def test_policy_act_shapes(algo, method):
     if method == "vc":  # theta is one of the 36 candidates relative to the view direction
         assert bool((info["bins"] >= 0).all())
         rel = torch.remainder(act[..., 0] - obs.view_dir + math.pi, 2 * math.pi) - math.pi
-        assert torch.allclose(candidate_angles(36)[angle_to_bin(rel, 36)], rel, atol=1e-4)
+        diff = candidate_angles(36)[angle_to_bin(rel, 36)] - rel
+        assert float((torch.remainder(diff + math.pi, 2 * math.pi) - math.pi).abs().max()) < 1e-4
     # the policy node's case: one robot's observation (A axis = that robot only)
     one = random_obs(b=1, a_obs=1)
     assert pol.act(one, agents=[2]).shape == (1, 1, 2)
