@@ -212,7 +212,7 @@ def write_outputs(rows: List[Dict], args, command: str) -> None:
             lines.append(f"| {r['comm']} | {r['method']} | {r['success_rate']:.1f} +- "
                          f"{r['ci95']:.1f} | {r['arrival_10']:.1f} | {r['mean_reward']:.2f} |")
     (res_dir / "table1.md").write_text("\n".join(lines) + "\n")
-    plot_fig6(agg, res_dir / "fig6.png", steps, seeds)
+    plot_fig6(agg, res_dir / "fig6.png", _per_cell(rows, "steps"), seeds)
 
 
 def _per_cell(rows: List[Dict], key: str) -> str:
@@ -251,7 +251,8 @@ def plot_fig6(agg: Dict, path: Path, steps, seeds) -> None:
         ax.set_ylim(0, 100)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"MADDPG, {', '.join(map(str, steps))} env steps, seeds {seeds}", fontsize=9)
+    fig.suptitle(f"MADDPG; env steps per run: {steps} (MADDPG cells = simple_spread); "
+                 f"seeds {seeds}; 95% intervals", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
