@@ -15,6 +15,8 @@ import json
 from dataclasses import asdict, dataclass, field, fields
 from typing import Optional
 
+from owc_sim.core.config import strict_from_dict
+
 ALGOS = ("maddpg", "ddpg", "rmaddpg", "marl_trans")
 METHODS = ("vc", "base")
 COMMS = ("full", "owc", "none")
@@ -186,11 +188,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"TrainConfig: unknown field(s) {unknown}")
-        return cls(**d)
+        return strict_from_dict(cls, d)
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them.

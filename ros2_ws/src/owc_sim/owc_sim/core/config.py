@@ -79,8 +79,14 @@ class EnvConfig:
     @classmethod
     def from_dict(cls, options: dict) -> "EnvConfig":
         """Build from a plain dict (YAML/CLI); unknown keys raise instead of being ignored."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(options) - known)
-        if unknown:
-            raise ValueError(f"EnvConfig: unknown option(s) {unknown}; allowed {sorted(known)}")
-        return cls(**options)
+        return strict_from_dict(cls, options)
+
+
+def strict_from_dict(cls, options: dict):
+    """cls(**options) for a dataclass, refusing keys it has no field for (a typo must not be
+    silently ignored); the error names them and the allowed ones."""
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown option(s) {unknown}; allowed {sorted(known)}")
+    return cls(**options)
