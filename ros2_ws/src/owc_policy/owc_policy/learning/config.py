@@ -12,7 +12,7 @@ steps.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Optional
 
 from owc_sim.core.config import strict_from_dict
