@@ -1,16 +1,15 @@
 """Test helper node: echoes every owc_msgs type from in/<Type> to out/<Type> and serves
 reset_world, so a test in another process can check each type crosses real DDS intact."""
 import rclpy
-from rclpy.executors import ExternalShutdownException
 
 from owc_msgs import msg as owc_msg
+from owc_sim.node_params import run_node  # the nodes' own main(): Ctrl-C exits 0, race-free
 from owc_msgs.srv import ResetWorld
 
 TYPES = ["LineScan", "Beacon", "OwcFrame", "OpticalSignal", "RobotPose", "MoveCommand", "EpisodeStatus"]
 
 
-def main() -> None:
-    rclpy.init()
+def make_node():
     node = rclpy.create_node("msg_echo")
     pubs = {}
     for name in TYPES:
@@ -26,13 +25,11 @@ def main() -> None:
 
     node.create_service(ResetWorld, "reset_world", reset)
     node.get_logger().info("msg_echo ready")
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    return node
+
+
+def main() -> None:
+    run_node(make_node, "msg_echo")
 
 
 if __name__ == "__main__":

@@ -101,20 +101,25 @@ def run_node(make: Callable[[], Any], name: str) -> None:
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    # Own signal handling, so that close() can still publish (a stop command) after Ctrl-C;
-    # the idle timer wakes the executor so the Python handler runs promptly.
+    # Own signal handling, so that close() can still publish (a stop command) after Ctrl-C.
+    # The handler only sets a flag: an exception raised from it could land inside a pybind11
+    # call of the executor (seen: "Unable to convert call argument" RuntimeError, exit 1).
+    # spin_once returns at least every 0.1 s, so the flag is seen promptly.
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"requested": False}
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt
+        stop["requested"] = True
 
     signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
     node = None
     try:
         node = make()
-        node.create_timer(0.1, lambda: None)
-        rclpy.spin(node)
+        executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop["requested"]:
+            executor.spin_once(timeout_sec=0.1)
     except ParamError as e:
         print(f"[{name}] bad parameter, not starting: {e}", file=sys.stderr, flush=True)
         if node is not None:
