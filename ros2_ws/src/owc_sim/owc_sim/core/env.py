@@ -49,6 +49,7 @@ class BatchedEnv:
         self.use_numba = kernels.HAVE_NUMBA and self.device.type == "cpu"
         self.world.use_numba = self.use_numba
         self.fused = self.use_numba and cfg.batch_size <= FUSED_MAX_BATCH
+        self.parallel = False
         self._fast = FastPath(self) if self.use_numba else None
         self._fast_owns = False  # the fused path holds the history (its last observation)
 

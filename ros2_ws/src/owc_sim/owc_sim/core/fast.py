@@ -1,14 +1,11 @@
-"""Fused CPU path of BatchedEnv: one numba call per step (kernels.step_kernel) and per reset.
+"""Fused CPU path of BatchedEnv: one numba call per step (kernels.step_kernel) and per
+reset, on one thread or split over numba's threads (``BatchedEnv.parallel``).
 
 BatchedEnv uses it when numba imports and the device is CPU; it gives the numbers of the
 unfused numba path (torch kinematics/rewards + separate kernels) and the same Observation /
 reward / done / info tensors, with far less per-call overhead (tests/test_sim_fast.py).
 
-Returned tensors are fresh: nothing this path returns is written again by a later step or
-reset, so callers (replay buffers, the ROS twin) may keep them. To make that cheap at small B,
-each output field is allocated for K steps at once (``torch.empty([K, ...])``, ``unbind``) and
-step k writes slice k; a tensor kept by a caller keeps its K-step block alive (at most ~4 MB
-per field; K = 1 for large B).
+Outputs go into blocks of an OutputPool (outputs.py: what a caller may keep, and why blocks).
 
 The simulation state (World.pos, view_dir, steps, contact, Scenario.ever) lives in numpy
 arrays updated in place; see world.StateField for how torch callers still see tensors.
@@ -23,9 +20,7 @@ import torch
 
 from . import kernels
 from .observation import Observation
-
-_BLOCK_BYTES = 4 << 20  # outputs allocated per block of steps, per field
-_MAX_K = 64
+from .outputs import OutputPool, steps_per_block
 
 # (object, attribute, numpy dtype) of the state the kernels update
 _STATE = (("world", "pos", np.float32), ("world", "view_dir", np.float32),
@@ -33,58 +28,9 @@ _STATE = (("world", "pos", np.float32), ("world", "view_dir", np.float32),
           ("scenario", "ever", np.bool_))
 
 
-def _hist_of(o: list) -> list:
+def _hist_of(o: list) -> tuple:
     """The history fields (scans, topology, heard, comm_pos, comm_dir) of the output arrays."""
-    return [o[0], o[4], o[5], o[6], o[7]]
-
-
-def _uses(t: torch.Tensor) -> int:
-    """Tensors (views included) that reference t's storage."""
-    return torch._C._storage_Use_Count(t.untyped_storage()._cdata)
-
-
-class _Pool:
-    """Output tensors for K steps at a time: take() -> index k of the current block.
-
-    A retired block is written again only once no tensor of it is referenced any more (its
-    storage's use count is back to the block's own), and never the one retired last (it
-    holds the history the next step reads). Fresh memory costs page faults: at B = 1024
-    recycling saves about a third of the step.
-    """
-
-    def __init__(self, specs, k: int) -> None:
-        self.specs, self.k, self.i = specs, k, k
-        self.arrays: list = []
-        self.views: list = []
-        self.block: Optional[tuple] = None  # (tensors, arrays, base use counts)
-        self.retired: list = []
-
-    def take(self) -> int:
-        i = self.i + 1
-        if i >= self.k:
-            self._renew()
-            i = 0
-        self.i = i
-        return i
-
-    def _renew(self) -> None:
-        self.views = []  # drop our views of the current block before checking use counts
-        if self.block is not None:
-            self.retired.append(self.block)
-        block = None
-        for k in range(len(self.retired) - 1):
-            cand = self.retired[k]
-            if all(_uses(t) == n for t, n in zip(cand[0], cand[2])):
-                del self.retired[k]
-                block = cand
-                break
-        if block is None:
-            tensors = [torch.empty((self.k,) + shape, dtype=dt) for shape, dt in self.specs]
-            block = (tensors, [t.numpy() for t in tensors], [_uses(t) for t in tensors])
-        del self.retired[:-3]
-        self.block = block
-        self.arrays = block[1]
-        self.views = list(zip(*[t.unbind(0) for t in block[0]]))
+    return o[0], o[4], o[5], o[6], o[7]
 
 
 class FastPath:
@@ -94,9 +40,10 @@ class FastPath:
         b, a, e, t, wd = cfg.batch_size, w.n_agents, w.n_entities, cfg.history, cfg.scan_width
         self.task = cfg.task
         f32 = np.float32
-        self.consts = (w.radius.numpy().copy(), w._pair.numpy().copy(),
-                       w._push.numpy().copy(), w.palette.numpy().copy(),
-                       w.max_distance.numpy().copy(), (~w.is_adversary).numpy().copy())
+        palette = np.concatenate([w.palette.numpy(), np.zeros((1, 3), f32)])  # + background
+        self.consts = tuple(np.array(c, order="C") for c in (  # copies
+            w.radius.numpy(), w._pair.numpy(), w._push.numpy(), palette,
+            w.max_distance.numpy(), (~w.is_adversary).numpy()))
         co, so = np.empty(wd), np.empty(wd)
         kernels.pixel_offsets(env.fov, wd, co, so)
         rng2 = math.inf if cfg.owc_max_range is None else cfg.owc_max_range ** 2
@@ -104,7 +51,7 @@ class FastPath:
         p_ok = (1.0 - cfg.owc_ber) ** cfg.owc_frame_bits
         self.params = (co, so,
                        np.array([kernels.TASK_CODE[cfg.task], kernels.COMM_CODE[cfg.comm],
-                                 cfg.contact_iterations, cfg.max_steps], np.int64),
+                                 cfg.contact_iterations, cfg.max_steps, cfg.history], np.int64),
                        np.array([env.fov, math.cos(env.rx_fov / 2), rng2, cfg.field_half_size]),
                        np.array([cfg.cover_threshold, p_ok], f32))
         # placement: value = lo + scale * u per entity (agents, fixed entities), then view dir
@@ -121,28 +68,25 @@ class FastPath:
         lo.append(-math.pi), scale.append(math.pi - -math.pi)
         self.lo, self.scale = np.array(lo, f32), np.array(scale, f32)
         self.n_draw = 3 * a + 2 * (e - a)  # uniform draws per placed env
-        obs_specs = [((b, a, t, wd, 3), torch.float32), ((b, a, 2), torch.float32),
-                     ((b, a), torch.float32), ((b, a, e), torch.float32),
-                     ((b, a, t, a, e), torch.float32), ((b, a, t, a), torch.bool),
-                     ((b, a, t, a, 2), torch.float32), ((b, a, t, a), torch.float32)]
-        extra = [((b, a), torch.float32), ((b,), torch.bool), ((b,), torch.float32)]
-        if cfg.task == "simple_spread":
-            extra.append(((b,), torch.float32))
-        else:
-            extra.append(((b,), torch.bool))
-        specs = obs_specs + extra
-        per_step = sum(int(np.prod(s)) * torch.empty((), dtype=d).element_size()
-                       for s, d in specs)
-        k = max(1, min(_MAX_K, _BLOCK_BYTES // max(1, per_step)))
-        self.pool = _Pool(specs, k)
-        self.reset_pool = _Pool(obs_specs, max(1, k // 8))
+        f32t, boolt = torch.float32, torch.bool
+        # Observation fields (history ones are ring buffers), then reward, done, info
+        specs = [((b, a, t, wd, 3), f32t, True), ((b, a, 2), f32t, False),
+                 ((b, a), f32t, False), ((b, a, e), f32t, False), ((b, a, t, a, e), f32t, True),
+                 ((b, a, t, a), boolt, True), ((b, a, t, a, 2), f32t, True),
+                 ((b, a, t, a), f32t, True),
+                 ((b, a), f32t, False), ((b,), boolt, False), ((b,), f32t, False),
+                 ((b,), f32t if cfg.task == "simple_spread" else boolt, False)]
+        k = steps_per_block(specs, t, cfg.max_steps)
+        self.pool = OutputPool(specs, k, t)
         self.hits = np.zeros((b, a, wd), np.int16)
         self._dummy = np.zeros((k, b), f32), np.zeros((k, b), np.bool_)
         self._nodraw = np.zeros((0, 0, 0), f32)
         self._all = np.arange(b, dtype=np.int64)
         self._ones = np.ones(b, np.bool_)
         self._st: Optional[tuple] = None
-        self.prev: Optional[tuple] = None  # history block arrays (5) and index
+        # where the last observation's history is: (5 flat time-major arrays, first slot,
+        # pool block or None for one adopted from the torch path)
+        self.prev: Optional[tuple] = None
         self.last: Optional[Observation] = None
 
     # -- state -------------------------------------------------------------------------------
@@ -176,21 +120,29 @@ class FastPath:
         w["_exposed"] = sc["_exposed"] = False
         self._st = tuple(x for k in range(len(_STATE)) for x in (st[2 * k + 1],) * 2)
 
-    def _history(self, o: list):
-        """(5 arrays, index, fill_all) of the history the next frame is pushed onto; with no
-        history yet the outputs o stand in (fill_all: every slot gets the new frame)."""
-        if self.prev is None:
-            return _hist_of(o), 0, True
-        return self.prev[0], self.prev[1], False
+    def _take(self, reset: bool) -> Tuple[int, tuple, tuple, bool]:
+        """(k, outs, hist, hist_at, fill_all) for the next result: k in the pool, the flat
+        history fields written and read, where the previous observation is in hist, and
+        whether there is none (every slot gets the new frame). A reset, or a step after an
+        observation not in the pool's current block, starts a new block (k = 0: all T slots
+        are written)."""
+        prev = self.prev
+        fresh = reset or prev is None or prev[2] is not self.pool.block
+        kk = self.pool.take(fresh)
+        outs = _hist_of(self.pool.flats)
+        if prev is None:
+            return kk, outs, outs, 0, True
+        return kk, outs, prev[0], prev[1], False
 
     def adopt_history(self, buf: Optional[dict]) -> None:
         """Continue from the torch path's History buffers (None: no history yet)."""
         if buf is None:
             self.prev = None
             return
-        arrs = tuple(np.ascontiguousarray(buf[k].detach().cpu().numpy())[None]
+        arrs = tuple(np.ascontiguousarray(buf[k].detach().cpu().movedim(2, 0).numpy())
+                     .reshape(-1)
                      for k in ("scans", "topology", "heard", "comm_pos", "comm_dir"))
-        self.prev = (arrs, 0)
+        self.prev = (arrs, 0, None)
 
     def history_dict(self) -> Optional[dict]:
         """The history buffers of the last observation, for the torch path."""
@@ -211,19 +163,20 @@ class FastPath:
         st, changed = self._state()
         draw = self._draw()
         pool = self.pool
-        kk = pool.take()
+        kk, outs, hist, hist_at, fill_all = self._take(reset=False)
         o = pool.arrays
-        hist, pk, fill_all = self._history(o)
         if self.task == "simple_spread":
-            outs = o[8:11] + [o[11], self._dummy[1]]
+            res = (o[8], o[9], o[10], o[11], self._dummy[1])
         else:
-            outs = o[8:11] + [self._dummy[0], o[11]]
-        kernels.step_kernel(action, *st, *self.consts, *self.params, *hist, pk, fill_all,
-                            *o[:8], *outs, kk, self.hits, draw)
+            res = (o[8], o[9], o[10], self._dummy[0], o[11])
+        kernel = kernels.step_kernel_par if self.env.parallel else \
+            kernels.step_kernel
+        kernel(action, st, self.consts, self.params, hist, hist_at, fill_all, outs,
+               (o[1], o[2], o[3]), res, kk, self.hits, draw)
         if changed:
             self._commit(st)
-        g = pool.views[kk]
-        self.prev = (_hist_of(o), kk)
+        g = pool.step_views(kk)
+        self.prev = (outs, kk, pool.block)
         obs = self.last = Observation(*g[:8])
         if self.task == "simple_spread":
             info = {"covered_fraction": g[10], "success": g[10], "min_dist_sum": g[11]}
@@ -247,16 +200,15 @@ class FastPath:
             u = self.lo[:0]
         st, changed = self._state()
         draw = self._draw()
-        pool = self.reset_pool
-        kk = pool.take()
+        pool = self.pool
+        kk, outs, hist, hist_at, fill_all = self._take(reset=True)
         o = pool.arrays
-        hist, pk, fill_all = self._history(o)
-        radius, pair, push, palette, _, can_comm = self.consts
-        kernels.reset_kernel(place, idx, u, self.lo, self.scale, *st, radius, pair, push,
-                             palette, can_comm, *self.params, mask, fill_all, *hist, pk,
-                             *o, kk, self.hits, draw)
+        kernel = kernels.reset_kernel_par if self.env.parallel else \
+            kernels.reset_kernel
+        kernel(place, idx, u, self.lo, self.scale, st, self.consts, self.params, mask,
+               fill_all, hist, hist_at, outs, (o[1], o[2], o[3]), kk, self.hits, draw)
         if changed:
             self._commit(st)
-        self.prev = (_hist_of(o), kk)
-        obs = self.last = Observation(*pool.views[kk])
+        self.prev = (outs, kk, pool.block)
+        obs = self.last = Observation(*pool.step_views(kk)[:8])
         return obs

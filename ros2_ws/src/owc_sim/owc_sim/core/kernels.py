@@ -7,9 +7,11 @@ Two layers:
   arithmetic, written once;
 - batched kernels built from them: the separate ones (``sense_kernel``, ``owc_kernel``,
   ``contact_kernel``, ``overlap_kernel``; used by ``World`` and by the env's unfused numba
-  path) and the fused ones (``step_kernel``, ``reset_kernel``) that do a whole env step or
-  reset (kinematics, contacts, rewards/info, camera, OWC links, history) in one call, writing
-  into caller-owned output arrays (see ``fast.py``).
+  path), and the fused ones (``step_kernel``, ``reset_kernel`` and their ``*_par`` versions
+  over numba's threads) that do a whole env step or reset in one call (see ``fast.py``).
+
+They share one file on purpose: numba's on-disk cache notices edits only in the file of the
+function it compiled, so a helper edited in another file would leave stale machine code.
 
 Every kernel works env by env, so an env's result never depends on the batch it sits in.
 The camera paints each entity only over the pixels its angular extent can cover, then tests
@@ -24,10 +26,11 @@ import math
 import numpy as np
 
 try:  # optional dependency: the torch reference runs without it
-    from numba import njit
+    from numba import njit, prange
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - numba is in the bench/dev requirements
     HAVE_NUMBA = False
+    prange = range
 
     def njit(*_a, **_k):  # type: ignore[misc]
         return lambda f: f
@@ -47,11 +50,34 @@ def pixel_offsets(fov, width, co, so):
         so[k] = math.sin(fov / 2 - (k + 0.5) * step)
 
 
+@njit(cache=True, inline="always")
+def _atan2(y, x):
+    """atan2 to within 1.2e-5 rad (Abramowitz & Stegun 4.4.49 on [0, 1], then octants): only
+    sets the pixel span a disc may cover, which gets ANGLE_SLACK of margin for it."""
+    ax, ay = abs(x), abs(y)
+    big, small = max(ax, ay), min(ax, ay)
+    if big == 0.0:
+        return 0.0
+    a = small / big
+    s = a * a
+    r = a * (0.9998660 + s * (-0.3302995 + s * (0.1801410 + s * (-0.0851330 + s * 0.0208351))))
+    if ay > ax:
+        r = 0.5 * math.pi - r
+    if x < 0.0:
+        r = math.pi - r
+    return -r if y < 0.0 else r
+
+
+ANGLE_SLACK = 1e-4  # rad added to a disc's half-angle for _atan2's error (1.2e-5)
+
+
 @njit(cache=True)
-def _sense_env(pos, view_dir, ent_pos, radius, palette, fov, width, co, so, ux, uy, zbuf,
-               hit, scan, topo):
-    """One env: pos [>=A,2] agents, view_dir [A], ent_pos [E,2] -> hit [A,W], scan [A,W,3],
-    topo [A,E] (in place). ux, uy, zbuf [W] scratch."""
+def _sense_env(pos, view_dir, ent_pos, radius, fov, width, co, so, zbuf, hit, topo):
+    """One env: pos [>=A,2] agents, view_dir [A], ent_pos [E,2] -> hit [A,W] (E = nothing),
+    topo [A,E] (in place); zbuf [W] scratch. The caller paints the scan from hit.
+
+    Each disc is tested only over the pixels its angular extent can cover (plus one pixel
+    and ANGLE_SLACK each side), with the torch reference's quadratic: t = t_ca - sqrt(disc)."""
     n_a = view_dir.shape[0]
     n_e = radius.shape[0]
     step = fov / width
@@ -63,50 +89,50 @@ def _sense_env(pos, view_dir, ent_pos, radius, palette, fov, width, co, so, ux, 
         px, py, d = pos[i, 0], pos[i, 1], view_dir[i]
         cd, sd = math.cos(d), math.sin(d)
         for k in range(width):
-            ux[k] = cd * co[k] - sd * so[k]
-            uy[k] = sd * co[k] + cd * so[k]
-            zbuf[k] = np.inf
             hit[i, k] = n_e
         for m in range(n_e):
             topo[i, m] = 0.0
+        overwrote = False
+        for m in range(n_e):
             wx, wy = ent_pos[m, 0] - px, ent_pos[m, 1] - py
             d2 = wx * wx + wy * wy
-            r2 = radius[m] * radius[m]
+            r = radius[m]
+            r2 = r * r
             if d2 <= r2:  # disc under the camera (or the agent itself)
                 continue
-            if cull:
-                fx, fy = cd * wx + sd * wy, cd * wy - sd * wx  # camera frame: forward, left
-                if fy * ce - fx * se > radius[m] + 1e-6 or -fy * ce - fx * se > radius[m] + 1e-6:
-                    continue
-            rel = math.atan2(wy, wx) - d
-            rel = (rel + math.pi) % (2 * math.pi) - math.pi
-            half = math.asin(min(1.0, radius[m] / math.sqrt(d2)))
+            fx, fy = cd * wx + sd * wy, cd * wy - sd * wx  # camera frame: forward, left
+            if cull and (fy * ce - fx * se > r + 1e-6 or -fy * ce - fx * se > r + 1e-6):
+                continue
+            rel = _atan2(fy, fx)  # bearing from the view direction, (-pi, pi]
+            half = _atan2(r, math.sqrt(d2 - r2)) + ANGLE_SLACK  # asin(r / d) + slack
             wrap = fov / 2 + half + abs(rel) > math.pi  # extent may cross the back
-            for shift in (0.0, -2 * math.pi, 2 * math.pi):
-                if shift != 0.0 and not wrap:
-                    break
+            for si in range(3 if wrap else 1):
+                shift = 0.0 if si == 0 else (-2 * math.pi if si == 1 else 2 * math.pi)
                 lo = (fov / 2 - (rel + shift) - half) / step - 0.5
                 hi = (fov / 2 - (rel + shift) + half) / step - 0.5
                 k0 = max(0, int(math.floor(lo)) - 1)
                 k1 = min(width - 1, int(math.ceil(hi)) + 1)
                 for k in range(k0, k1 + 1):
-                    t_ca = ux[k] * wx + uy[k] * wy
+                    t_ca = (cd * co[k] - sd * so[k]) * wx + (sd * co[k] + cd * so[k]) * wy
                     disc = t_ca * t_ca + (r2 - d2)
                     if disc < 0.0:
                         continue
+                    if hit[i, k] < n_e:  # t < z <=> sqrt(disc) > t_ca - z: no sqrt to lose
+                        gap = t_ca - zbuf[k]
+                        if gap >= 0.0 and disc * (1.0 + 1e-9) <= gap * gap:
+                            continue  # (the margin leaves near-ties to the exact test)
                     t = t_ca - math.sqrt(disc)
-                    if t > 0.0 and t < zbuf[k]:
+                    if t > 0.0 and (hit[i, k] == n_e or t < zbuf[k]):
+                        overwrote = overwrote or hit[i, k] < n_e
                         zbuf[k] = t
                         hit[i, k] = m
-        for k in range(width):
-            m = hit[i, k]
-            if m < n_e:
-                topo[i, m] = 1.0
-                for c in range(3):
-                    scan[i, k, c] = palette[m, c]
-            else:
-                for c in range(3):
-                    scan[i, k, c] = 0.0
+                        topo[i, m] = 1.0
+        if overwrote:  # a disc may have lost every pixel it had: count again
+            for m in range(n_e):
+                topo[i, m] = 0.0
+            for k in range(width):
+                if hit[i, k] < n_e:
+                    topo[i, hit[i, k]] = 1.0
 
 
 @njit(cache=True)
@@ -187,153 +213,6 @@ def _overlap_env(pos, n_agents, radius, pair, contact):
             contact[i, m] = pair[i, m] and dx * dx + dy * dy < rs * rs
 
 
-# -- separate batched kernels (World / unfused numba path) ------------------------------------
-@njit(cache=True)
-def sense_kernel(agent_pos, view_dir, ent_pos, radius, palette, fov, width,
-                 hit, scan, topo):
-    """agent_pos [B,A,2], view_dir [B,A], ent_pos [B,E,2], radius [E], palette [E,3]
-    -> hit [B,A,W] int64 (E = background), scan [B,A,W,3], topo [B,A,E] (outputs, in place)."""
-    n_b = view_dir.shape[0]
-    co = np.empty(width)
-    so = np.empty(width)
-    pixel_offsets(fov, width, co, so)
-    ux = np.empty(width)
-    uy = np.empty(width)
-    zbuf = np.empty(width)
-    for b in range(n_b):
-        _sense_env(agent_pos[b], view_dir[b], ent_pos[b], radius, palette, fov, width, co, so,
-                   ux, uy, zbuf, hit[b], scan[b], topo[b])
-
-
-@njit(cache=True)
-def owc_kernel(agent_pos, view_dir, ent_pos, radius, can_comm, cos_half, max_range2, heard):
-    """OWC links as camera.owc_links(mode="owc") without BER -> heard [B,A,A] bool in place."""
-    for b in range(view_dir.shape[0]):
-        _owc_env(agent_pos[b], view_dir[b], ent_pos[b], radius, can_comm, cos_half, max_range2,
-                 heard[b])
-
-
-@njit(cache=True)
-def contact_kernel(pos, n_agents, radius, pair, push, iterations, half_size):
-    """Jacobi overlap resolution of agents (pos [B,E,2] in place), as World.resolve_contacts."""
-    shift = np.empty((n_agents, 2))
-    for b in range(pos.shape[0]):
-        _contact_env(pos[b], n_agents, radius, pair, push, iterations, half_size, shift)
-
-
-@njit(cache=True)
-def overlap_kernel(pos, n_agents, radius, pair, contact):
-    """contact [B,A,E] bool: agent i overlaps entity m (pair mask applied)."""
-    for b in range(pos.shape[0]):
-        _overlap_env(pos[b], n_agents, radius, pair, contact[b])
-
-
-# -- fused kernels (fast.py) -------------------------------------------------------------------
-PI32 = np.float32(math.pi)
-TWO_PI32 = np.float32(2 * math.pi)
-
-
-@njit(cache=True)
-def _copy_state(b, pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, cont_o, ever_i, ever_o):
-    for e in range(pos_i.shape[1]):
-        pos_o[b, e, 0] = pos_i[b, e, 0]
-        pos_o[b, e, 1] = pos_i[b, e, 1]
-    for i in range(dir_i.shape[1]):
-        dir_o[b, i] = dir_i[b, i]
-        for m in range(cont_i.shape[2]):
-            cont_o[b, i, m] = cont_i[b, i, m]
-    steps_o[b] = steps_i[b]
-    ever_o[b] = ever_i[b]
-
-
-@njit(cache=True)
-def _observe_env(b, mode, pos, vdir, radius, palette, can_comm, co, so, ipar, fpar, f32par,
-                 draw, ux, uy, zbuf, hits, h_scans, h_topo, h_heard, h_cpos, h_cdir, pk,
-                 o_scans, o_pos, o_dir, o_stopo, o_topo, o_heard, o_cpos, o_cdir, kk):
-    """Camera, links, frame and history of env b (pos [E,2], vdir [A] its state).
-    mode 0: push (drop the oldest slot of h_*[pk]), 1: fill (T copies of the new frame),
-    2: keep (history slots copied unchanged from h_*[pk]; only pos/dir/S are new)."""
-    n_a = vdir.shape[0]
-    n_e = radius.shape[0]
-    n_t = o_scans.shape[3]
-    width = o_scans.shape[4]
-    tl = n_t - 1
-    comm = ipar[1]
-    stopo = o_stopo[kk, b]
-    _sense_env(pos, vdir, pos, radius, palette, fpar[0], width, co, so, ux, uy, zbuf,
-               hits[b], o_scans[kk, b, :, tl], stopo)
-    heard = o_heard[kk, b, :, tl]
-    if comm == 1:
-        _owc_env(pos, vdir, pos, radius, can_comm, fpar[1], fpar[2], heard)
-        if draw.shape[0] > 0:
-            p_ok = f32par[1]
-            for i in range(n_a):
-                for j in range(n_a):
-                    if i != j:
-                        heard[i, j] = heard[i, j] and draw[b, i, j] < p_ok
-    else:
-        for i in range(n_a):
-            for j in range(n_a):
-                heard[i, j] = i == j or (comm == 0 and can_comm[i] and can_comm[j])
-    one, zero = np.float32(1.0), np.float32(0.0)
-    for i in range(n_a):
-        o_pos[kk, b, i, 0] = pos[i, 0]
-        o_pos[kk, b, i, 1] = pos[i, 1]
-        o_dir[kk, b, i] = vdir[i]
-        for j in range(n_a):
-            h = one if heard[i, j] else zero
-            for m in range(n_e):
-                o_topo[kk, b, i, tl, j, m] = h * stopo[j, m]
-            if i == j:  # own row exact, others as their beacon carried them
-                o_cpos[kk, b, i, tl, j, 0] = h * pos[j, 0]
-                o_cpos[kk, b, i, tl, j, 1] = h * pos[j, 1]
-                o_cdir[kk, b, i, tl, j] = h * vdir[j]
-            else:
-                o_cpos[kk, b, i, tl, j, 0] = h * _q_mm(pos[j, 0])
-                o_cpos[kk, b, i, tl, j, 1] = h * _q_mm(pos[j, 1])
-                o_cdir[kk, b, i, tl, j] = h * _q_angle(vdir[j])
-    for i in range(n_a):  # history slots as flat runs (slot t of agent i is contiguous)
-        for out, hist in ((o_scans[kk, b, i].reshape(-1), h_scans[pk, b, i].reshape(-1)),
-                          (o_cpos[kk, b, i].reshape(-1), h_cpos[pk, b, i].reshape(-1))):
-            _slots(out, hist, mode, n_t)
-        _slots(o_topo[kk, b, i].reshape(-1), h_topo[pk, b, i].reshape(-1), mode, n_t)
-        _slots(o_heard[kk, b, i].reshape(-1), h_heard[pk, b, i].reshape(-1), mode, n_t)
-        _slots(o_cdir[kk, b, i].reshape(-1), h_cdir[pk, b, i].reshape(-1), mode, n_t)
-
-
-@njit(cache=True)
-def _q_mm(x):
-    """observation.quantize_message for one coordinate (float64, round half to even)."""
-    return np.float32(round(np.float64(x) * 1000.0) / 1000.0)
-
-
-@njit(cache=True)
-def _q_angle(d):
-    """observation.quantize_message for one view direction."""
-    unit = math.pi / 32768.0
-    wrapped = (np.float64(d) + math.pi) % (2.0 * math.pi) - math.pi
-    units = (round(wrapped / unit) + 32768) % 65536 - 32768
-    return np.float32(units * unit)
-
-
-@njit(cache=True)
-def _slots(out, hist, mode, n_t):
-    """out, hist: T slots of one agent, flat. The newest slot of out is written already.
-    mode 0: slots 0..T-2 <- hist slots 1..T-1; 1: every slot <- out's newest; 2: out <- hist."""
-    n = out.shape[0] // n_t
-    tl = n_t - 1
-    if mode == 0:
-        for q in range(tl * n):
-            out[q] = hist[n + q]
-    elif mode == 1:
-        for t in range(tl):
-            for q in range(n):
-                out[t * n + q] = out[tl * n + q]
-    else:
-        for q in range(n_t * n):
-            out[q] = hist[q]
-
-
 @njit(cache=True)
 def _reward_env(task, pos, contact, n_a, thr, ever, rew):
     """Reward [A] of the step just taken and the info of env b -> (ever, f, f2, flag)."""
@@ -392,31 +271,228 @@ def _reward_env(task, pos, contact, n_a, thr, ever, rew):
     return ever, np.float32(0.0) if ever else np.float32(1.0), np.float32(0.0), ever
 
 
+# -- separate batched kernels (World / unfused numba path) ------------------------------------
 @njit(cache=True)
-def step_kernel(action, pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, cont_o,
-                ever_i, ever_o, radius, pair, push, palette, max_dist, can_comm, co, so,
-                ipar, fpar, f32par, h_scans, h_topo, h_heard, h_cpos, h_cdir, pk, fill_all,
-                o_scans, o_pos, o_dir, o_stopo, o_topo, o_heard, o_cpos, o_cdir, o_rew,
-                o_done, o_f, o_f2, o_b, kk, hits, draw):
-    """One env step of every env (BatchedEnv.step on the unfused numba path, fused):
-    action [B,A,2]; state *_i -> *_o (may be the same arrays); outputs at index kk of the
-    o_* blocks; history from h_*[pk] (fill_all: no history yet, T copies)."""
-    n_b, n_a = dir_i.shape
-    width = o_scans.shape[4]
-    task, iters, max_steps = ipar[0], ipar[2], ipar[3]
-    half, thr = fpar[3], f32par[0]
-    ux = np.empty(width)
-    uy = np.empty(width)
+def sense_kernel(agent_pos, view_dir, ent_pos, radius, palette, fov, width,
+                 hit, scan, topo):
+    """agent_pos [B,A,2], view_dir [B,A], ent_pos [B,E,2], radius [E], palette [E,3]
+    -> hit [B,A,W] int64 (E = background), scan [B,A,W,3], topo [B,A,E] (outputs, in place)."""
+    n_b = view_dir.shape[0]
+    n_e = radius.shape[0]
+    co = np.empty(width)
+    so = np.empty(width)
+    pixel_offsets(fov, width, co, so)
     zbuf = np.empty(width)
-    shift = np.empty((n_a, 2))
-    mode = 1 if fill_all else 0
     for b in range(n_b):
-        _copy_state(b, pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, cont_o, ever_i,
-                    ever_o)
+        _sense_env(agent_pos[b], view_dir[b], ent_pos[b], radius, fov, width, co, so, zbuf,
+                   hit[b], topo[b])
+        for i in range(hit.shape[1]):
+            for k in range(width):
+                m = hit[b, i, k]
+                for c in range(3):
+                    scan[b, i, k, c] = palette[m, c] if m < n_e else 0.0
+
+
+@njit(cache=True)
+def owc_kernel(agent_pos, view_dir, ent_pos, radius, can_comm, cos_half, max_range2, heard):
+    """OWC links as camera.owc_links(mode="owc") without BER -> heard [B,A,A] bool in place."""
+    for b in range(view_dir.shape[0]):
+        _owc_env(agent_pos[b], view_dir[b], ent_pos[b], radius, can_comm, cos_half, max_range2,
+                 heard[b])
+
+
+@njit(cache=True)
+def contact_kernel(pos, n_agents, radius, pair, push, iterations, half_size):
+    """Jacobi overlap resolution of agents (pos [B,E,2] in place), as World.resolve_contacts."""
+    shift = np.empty((n_agents, 2))
+    for b in range(pos.shape[0]):
+        _contact_env(pos[b], n_agents, radius, pair, push, iterations, half_size, shift)
+
+
+@njit(cache=True)
+def overlap_kernel(pos, n_agents, radius, pair, contact):
+    """contact [B,A,E] bool: agent i overlaps entity m (pair mask applied)."""
+    for b in range(pos.shape[0]):
+        _overlap_env(pos[b], n_agents, radius, pair, contact[b])
+
+
+# -- fused kernels (fast.py) -------------------------------------------------------------------
+# A whole step or reset of every env in one call: kinematics, contacts, rewards/info, camera,
+# OWC links and the T-step history of each env, written into caller-owned output blocks
+# (outputs.OutputPool). They give the numbers of the unfused numba path bit for bit where no
+# trig differs (tests/test_sim_fast.py).
+#
+# Argument groups (tuples, so the signatures stay readable):
+#     st     (pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, cont_o, ever_i, ever_o):
+#            state in -> state out (may be the same arrays)
+#     consts (radius [E], pair [A,E], push [A,E], palette [E+1,3] (row E: background black),
+#            max_dist [A], can_comm [A])
+#     params (co [W], so [W], ipar int64 [task, comm, iterations, max_steps, T],
+#            fpar float64 [fov, cos(rx_fov/2), max_range^2, field half size],
+#            f32par float32 [cover threshold, frame success probability])
+#     outs   the history fields (scans, topology, heard, comm_pos, comm_dir) of the output
+#            block: flat 1-D views of C-contiguous [L, B, A, ...] ring buffers (L slots)
+#     kk     the new observation is slots kk..kk+T-1 of outs (its newest kk+T-1) and index
+#            kk of the per-step outputs (now, res)
+#     hist   the same five fields of the block holding the previous observation
+#     pk     the previous observation is slots pk..pk+T-1 of hist
+#     now    (pos [K,B,A,2], view_dir [K,B,A], self_topology [K,B,A,E]) of the new observation
+#     res    (reward [K,B,A], done [K,B], info f [K,B], info f2 [K,B], info flag [K,B])
+#
+# The history is a ring buffer: a step writes one new slot, the older T-1 are the previous
+# steps' (copied only at kk = 0, the first step of a block), so a step writes a third of the
+# scan bytes that T fresh slots would. The flat buffers are indexed by hand: numba makes an
+# array view per slice, and views per agent and field cost more than the copies did.
+#
+# The ``*_par`` kernels split the envs into chunks of ``CHUNK`` over numba's threads (prange).
+# Envs are independent, so every number is the same on any thread count (tests).
+PI32 = np.float32(math.pi)
+TWO_PI32 = np.float32(2 * math.pi)
+CHUNK = 32  # envs per parallel task: large enough that scheduling costs nothing
+
+
+@njit(cache=True)
+def _q_mm(x):
+    """observation.quantize_message for one coordinate (float64, round half to even)."""
+    return np.float32(round(np.float64(x) * 1000.0) / 1000.0)
+
+
+@njit(cache=True)
+def _q_angle(d):
+    """observation.quantize_message for one view direction."""
+    unit = math.pi / 32768.0
+    wrapped = (np.float64(d) + math.pi) % (2.0 * math.pi) - math.pi
+    units = (round(wrapped / unit) + 32768) % 65536 - 32768
+    return np.float32(units * unit)
+
+
+@njit(cache=True)
+def _copy_state(b, st):
+    pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, cont_o, ever_i, ever_o = st
+    for e in range(pos_i.shape[1]):
+        pos_o[b, e, 0] = pos_i[b, e, 0]
+        pos_o[b, e, 1] = pos_i[b, e, 1]
+    for i in range(dir_i.shape[1]):
+        dir_o[b, i] = dir_i[b, i]
+        for m in range(cont_i.shape[2]):
+            cont_o[b, i, m] = cont_i[b, i, m]
+    steps_o[b] = steps_i[b]
+    ever_o[b] = ever_i[b]
+
+
+@njit(cache=True)
+def _slots(out, hist, b, run, mode, n_t, n_b, kk, pk):
+    """History slots of env b, time-major: slot s of env b is out[(s*B + b)*run:][:run] (run =
+    A * values a slot and agent), so one slot of every env is contiguous. The newest slot of
+    out (kk + T - 1) is written already.
+    mode 0 (push): at kk = 0 (a fresh block) slots 0..T-2 <- hist slots pk+1..pk+T-1; at
+    kk > 0 earlier steps wrote them. 1 (fill): slots kk..kk+T-2 <- the newest.
+    2 (keep): slots kk..kk+T-1 <- hist slots pk..pk+T-1."""
+    tl = n_t - 1
+    if mode == 0:
+        if kk > 0:
+            return
+        for t in range(tl):
+            o, h = (t * n_b + b) * run, ((pk + t + 1) * n_b + b) * run
+            for q in range(run):
+                out[o + q] = hist[h + q]
+    elif mode == 1:
+        src = ((kk + tl) * n_b + b) * run
+        for t in range(tl):
+            o = ((kk + t) * n_b + b) * run
+            for q in range(run):
+                out[o + q] = out[src + q]
+    else:
+        for t in range(n_t):
+            o, h = ((kk + t) * n_b + b) * run, ((pk + t) * n_b + b) * run
+            for q in range(run):
+                out[o + q] = hist[h + q]
+
+
+@njit(cache=True)
+def _observe_env(b, mode, pos, vdir, consts, params, draw, zbuf, lnk, q, hits, hist,
+                 pk, outs, now, kk):
+    """Camera, links, frame and history of env b (pos [E,2], vdir [A] its new state).
+    mode 0: push (drop the oldest slot of hist), 1: fill (T copies of the new frame),
+    2: keep (history slots copied unchanged from hist; only pos/dir/S are new).
+    Scratch: zbuf [W], lnk [A,A] bool, q [A,3] float32."""
+    radius, _, _, palette, _, can_comm = consts
+    co, so, ipar, fpar, f32par = params
+    o_scans, o_topo, o_heard, o_cpos, o_cdir = outs
+    o_pos, o_dir, o_stopo = now
+    n_b, n_a = o_dir.shape[1], vdir.shape[0]
+    n_e, width = radius.shape[0], hits.shape[2]
+    comm, n_t = ipar[1], ipar[4]
+    hit, stopo = hits[b], o_stopo[kk, b]
+    _sense_env(pos, vdir, pos, radius, fpar[0], width, co, so, zbuf, hit, stopo)
+    if comm == 1:
+        _owc_env(pos, vdir, pos, radius, can_comm, fpar[1], fpar[2], lnk)
+        if draw.shape[0] > 0:
+            for i in range(n_a):
+                for j in range(n_a):
+                    if i != j:
+                        lnk[i, j] = lnk[i, j] and draw[b, i, j] < f32par[1]
+    else:
+        for i in range(n_a):
+            for j in range(n_a):
+                lnk[i, j] = i == j or (comm == 0 and can_comm[i] and can_comm[j])
+    for j in range(n_a):  # what j's beacon carries, for each j another agent hears
+        for i in range(n_a):
+            if i != j and lnk[i, j]:
+                q[j, 0], q[j, 1] = _q_mm(pos[j, 0]), _q_mm(pos[j, 1])
+                q[j, 2] = _q_angle(vdir[j])
+                break
+    sw, one, zero = width * 3, np.float32(1.0), np.float32(0.0)
+    for i in range(n_a):
+        o_pos[kk, b, i, 0], o_pos[kk, b, i, 1], o_dir[kk, b, i] = pos[i, 0], pos[i, 1], vdir[i]
+        slot = ((kk + n_t - 1) * n_b + b) * n_a + i  # (newest slot, env, agent)
+        for k in range(width):  # palette row E is the background
+            m = hit[i, k]
+            p = slot * sw + 3 * k
+            o_scans[p], o_scans[p + 1] = palette[m, 0], palette[m, 1]
+            o_scans[p + 2] = palette[m, 2]
+        for j in range(n_a):
+            h = one if lnk[i, j] else zero
+            o_heard[slot * n_a + j] = lnk[i, j]
+            for m in range(n_e):
+                o_topo[(slot * n_a + j) * n_e + m] = h * stopo[j, m]
+            pj = (slot * n_a + j) * 2
+            if i == j:  # own row exact, others as their beacon carried them
+                o_cpos[pj], o_cpos[pj + 1] = h * pos[j, 0], h * pos[j, 1]
+                o_cdir[slot * n_a + j] = h * vdir[j]
+            elif lnk[i, j]:  # (q[j] is set only for the j someone hears)
+                o_cpos[pj], o_cpos[pj + 1] = q[j, 0], q[j, 1]
+                o_cdir[slot * n_a + j] = q[j, 2]
+            else:
+                o_cpos[pj], o_cpos[pj + 1] = zero, zero
+                o_cdir[slot * n_a + j] = zero
+    h_scans, h_topo, h_heard, h_cpos, h_cdir = hist
+    _slots(o_scans, h_scans, b, n_a * sw, mode, n_t, n_b, kk, pk)
+    _slots(o_topo, h_topo, b, n_a * n_a * n_e, mode, n_t, n_b, kk, pk)
+    _slots(o_heard, h_heard, b, n_a * n_a, mode, n_t, n_b, kk, pk)
+    _slots(o_cpos, h_cpos, b, n_a * n_a * 2, mode, n_t, n_b, kk, pk)
+    _slots(o_cdir, h_cdir, b, n_a * n_a, mode, n_t, n_b, kk, pk)
+
+
+@njit(cache=True)
+def _step_range(b0, b1, action, st, consts, params, hist, pk, fill_all, outs, now, res, kk,
+                hits, draw):
+    """BatchedEnv.step of envs b0..b1-1: action [B,A,2] (theta rad, s m)."""
+    _, pos_o, _, dir_o, steps_i, steps_o, _, cont_o, _, ever_o = st
+    radius, pair, push, _, max_dist, _ = consts
+    ipar, fpar, f32par = params[2], params[3], params[4]
+    o_rew, o_done, o_f, o_f2, o_b = res
+    n_a, width = dir_o.shape[1], hits.shape[2]
+    task, iters, max_steps = ipar[0], ipar[2], ipar[3]
+    zbuf = np.empty(width)
+    shift, lnk = np.empty((n_a, 2)), np.empty((n_a, n_a), np.bool_)
+    q = np.empty((n_a, 3), np.float32)
+    mode = 1 if fill_all else 0
+    for b in range(b0, b1):
+        _copy_state(b, st)
         pos = pos_o[b]
         for i in range(n_a):  # turn to theta (wrapped into [-pi, pi)), then move s
-            x = action[b, i, 0] + PI32
-            r = np.fmod(x, TWO_PI32)
+            r = np.fmod(action[b, i, 0] + PI32, TWO_PI32)
             if r < 0:
                 r += TWO_PI32
             theta = np.float32(r - PI32)
@@ -429,68 +505,100 @@ def step_kernel(action, pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, co
             pos[i, 0] = pos[i, 0] + np.float32(np.float32(math.cos(theta)) * s)
             pos[i, 1] = pos[i, 1] + np.float32(np.float32(math.sin(theta)) * s)
         _overlap_env(pos, n_a, radius, pair, cont_o[b])
-        _contact_env(pos, n_a, radius, pair, push, iters, half, shift)
+        _contact_env(pos, n_a, radius, pair, push, iters, fpar[3], shift)
         steps_o[b] = steps_i[b] + 1
-        ever, f, f2, flag = _reward_env(task, pos, cont_o[b], n_a, thr, ever_o[b],
+        ever, f, f2, flag = _reward_env(task, pos, cont_o[b], n_a, f32par[0], ever_o[b],
                                         o_rew[kk, b])
-        ever_o[b] = ever
-        o_f[kk, b] = f
-        o_f2[kk, b] = f2
-        o_b[kk, b] = flag
+        ever_o[b], o_f[kk, b], o_f2[kk, b], o_b[kk, b] = ever, f, f2, flag
         o_done[kk, b] = steps_o[b] >= max_steps
-        _observe_env(b, mode, pos, dir_o[b], radius, palette, can_comm, co, so, ipar, fpar,
-                     f32par, draw, ux, uy, zbuf, hits, h_scans, h_topo, h_heard, h_cpos,
-                     h_cdir, pk, o_scans, o_pos, o_dir, o_stopo, o_topo, o_heard, o_cpos,
-                     o_cdir, kk)
+        _observe_env(b, mode, pos, dir_o[b], consts, params, draw, zbuf, lnk, q, hits,
+                     hist, pk, outs, now, kk)
 
 
 @njit(cache=True)
-def reset_kernel(place, idx, u, lo, scale, pos_i, pos_o, dir_i, dir_o, steps_i, steps_o,
-                 cont_i, cont_o, ever_i, ever_o, radius, pair, push, palette, can_comm, co, so,
-                 ipar, fpar, f32par, mask, fill_all, h_scans, h_topo, h_heard, h_cpos, h_cdir,
-                 pk, o_scans, o_pos, o_dir, o_stopo, o_topo, o_heard, o_cpos, o_cdir, kk, hits,
-                 draw):
-    """Reset of the envs in mask (BatchedEnv.reset / _after_reset on the numba path, fused).
-    place: random placement of envs idx [n] from the uniform draws u (the scenario's order:
-    agents [n,A,2], each fixed entity [n,2], view directions [n,A]; value lo + scale * u per
-    entity, lo/scale [E + 1], last = view direction), then contact passes over those envs."""
-    n_b, n_a = dir_i.shape
-    n_e = pos_i.shape[1]
-    width = o_scans.shape[4]
-    iters, half = ipar[2], fpar[3]
+def step_kernel(action, st, consts, params, hist, pk, fill_all, outs, now, res, kk,
+                hits, draw):
+    """One step of every env on the calling thread (see _step_range)."""
+    _step_range(0, action.shape[0], action, st, consts, params, hist, pk, fill_all, outs,
+                now, res, kk, hits, draw)
+
+
+@njit(cache=True, parallel=True)
+def step_kernel_par(action, st, consts, params, hist, pk, fill_all, outs, now, res,
+                    kk, hits, draw):
+    """step_kernel with the envs split over numba's threads."""
+    n_b = action.shape[0]
+    for c in prange((n_b + CHUNK - 1) // CHUNK):
+        _step_range(c * CHUNK, min(n_b, (c + 1) * CHUNK), action, st, consts, params, hist,
+                    pk, fill_all, outs, now, res, kk, hits, draw)
+
+
+@njit(cache=True)
+def _reset_place(place, idx, u, lo, scale, st, consts, params):
+    """Copy the state, then (place) put envs idx [n] where the uniform draws u say (the
+    scenario's order: agents [n,A,2], each fixed entity [n,2], view directions [n,A]; value
+    lo + scale * u, lo/scale [E + 1], last = view direction) and run their contact passes."""
+    pos_o, dir_o = st[1], st[3]
+    radius, pair, push = consts[0], consts[1], consts[2]
+    ipar, fpar = params[2], params[3]
+    n_b, n_a = dir_o.shape
+    n_e = pos_o.shape[1]
     for b in range(n_b):
-        _copy_state(b, pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, cont_o, ever_i,
-                    ever_o)
-    if place:
-        n = idx.shape[0]
+        _copy_state(b, st)
+    if not place:
+        return
+    n = idx.shape[0]
+    for r in range(n):
+        for i in range(n_a):
+            for c in range(2):
+                pos_o[idx[r], i, c] = lo[i] + scale[i] * u[(r * n_a + i) * 2 + c]
+    off = n * n_a * 2
+    for m in range(n_a, n_e):
         for r in range(n):
-            for i in range(n_a):
-                for c in range(2):
-                    pos_o[idx[r], i, c] = lo[i] + scale[i] * u[(r * n_a + i) * 2 + c]
-        off = n * n_a * 2
-        for m in range(n_a, n_e):
-            for r in range(n):
-                for c in range(2):
-                    pos_o[idx[r], m, c] = lo[m] + scale[m] * u[off + r * 2 + c]
-            off += n * 2
-        for r in range(n):
-            for i in range(n_a):
-                dir_o[idx[r], i] = lo[n_e] + scale[n_e] * u[off + r * n_a + i]
-        shift = np.empty((n_a, 2))
-        for r in range(n):  # only the envs placed anew: the others must not move
-            _contact_env(pos_o[idx[r]], n_a, radius, pair, push, iters, half, shift)
-    ux = np.empty(width)
-    uy = np.empty(width)
+            for c in range(2):
+                pos_o[idx[r], m, c] = lo[m] + scale[m] * u[off + r * 2 + c]
+        off += n * 2
+    for r in range(n):
+        for i in range(n_a):
+            dir_o[idx[r], i] = lo[n_e] + scale[n_e] * u[off + r * n_a + i]
+    shift = np.empty((n_a, 2))
+    for r in range(n):  # only the envs placed anew: the others must not move
+        _contact_env(pos_o[idx[r]], n_a, radius, pair, push, ipar[2], fpar[3], shift)
+
+
+@njit(cache=True)
+def _reset_range(b0, b1, st, consts, params, mask, fill_all, hist, pk, outs, now, kk,
+                 hits, draw):
+    """Observation of envs b0..b1-1 after a reset of the envs in mask [B] bool."""
+    pos_o, dir_o, steps_o, cont_o, ever_o = st[1], st[3], st[5], st[7], st[9]
+    n_a, width = dir_o.shape[1], hits.shape[2]
     zbuf = np.empty(width)
-    for b in range(n_b):
+    lnk, q = np.empty((n_a, n_a), np.bool_), np.empty((n_a, 3), np.float32)
+    for b in range(b0, b1):
         if mask[b]:
             steps_o[b] = 0
             ever_o[b] = False
-            for i in range(n_a):
-                for m in range(n_e):
-                    cont_o[b, i, m] = False
+            cont_o[b] = False
         mode = 1 if (fill_all or mask[b]) else 2
-        _observe_env(b, mode, pos_o[b], dir_o[b], radius, palette, can_comm, co, so, ipar,
-                     fpar, f32par, draw, ux, uy, zbuf, hits, h_scans, h_topo, h_heard, h_cpos,
-                     h_cdir, pk, o_scans, o_pos, o_dir, o_stopo, o_topo, o_heard, o_cpos,
-                     o_cdir, kk)
+        _observe_env(b, mode, pos_o[b], dir_o[b], consts, params, draw, zbuf, lnk, q,
+                     hits, hist, pk, outs, now, kk)
+
+
+@njit(cache=True)
+def reset_kernel(place, idx, u, lo, scale, st, consts, params, mask, fill_all, hist, pk,
+                 outs, now, kk, hits, draw):
+    """Reset of the envs in mask (BatchedEnv.reset / _after_reset on the numba path)."""
+    _reset_place(place, idx, u, lo, scale, st, consts, params)
+    _reset_range(0, mask.shape[0], st, consts, params, mask, fill_all, hist, pk, outs, now,
+                 kk, hits, draw)
+
+
+@njit(cache=True, parallel=True)
+def reset_kernel_par(place, idx, u, lo, scale, st, consts, params, mask, fill_all, hist, pk,
+                     outs, now, kk, hits, draw):
+    """reset_kernel with the observations split over numba's threads."""
+    _reset_place(place, idx, u, lo, scale, st, consts, params)
+    n_b = mask.shape[0]
+    for c in prange((n_b + CHUNK - 1) // CHUNK):
+        _reset_range(c * CHUNK, min(n_b, (c + 1) * CHUNK), st, consts, params, mask, fill_all,
+                     hist, pk, outs, now, kk, hits, draw)
