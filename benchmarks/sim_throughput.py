@@ -1,10 +1,16 @@
 """Env-steps/s of owc_sim.core simple_spread (N = 3, OWC, 64-pixel scans over 100 deg for every
 agent every step) at B = 1, 64, 1024, 4096, against MPE2 simple_spread_v3 (B = 1) and VMAS
-simple_spread (B = 1024, no camera). One CPU thread for everyone. Each figure is the median
-of --repeats timed runs of --seconds each (the machine is shared: single runs are noisy). The
-goals printed: owc_b1 >= 10x mpe2_b1, owc_b1024 >= vmas_b1024. Last line: one JSON object.
+simple_spread (B = 1024, no camera), each with resets every 20 steps.
 
-    .venv/bin/python benchmarks/sim_throughput.py [--seconds 2] [--repeats 3]
+Two rounds with the same thread count for everyone: 1 thread (torch.set_num_threads and
+numba.set_num_threads), then every core of the machine (``--threads``; owc_sim then splits
+B >= PARALLEL_MIN_BATCH over numba's threads, VMAS's torch ops use torch's). MPE2 is plain
+numpy, one thread, in the first round only. Each figure is the median of --repeats timed runs
+of --seconds each (the machine is shared: single runs are noisy). Goals printed: owc_b1 >=
+10x mpe2_b1, owc_b1024 >= vmas_b1024 at each thread count. Last line: one JSON object; keys
+without a suffix are the 1-thread figures, ``_t<N>`` the N-thread ones.
+
+    .venv/bin/python benchmarks/sim_throughput.py [--seconds 2] [--repeats 3] [--threads N]
 """
 from __future__ import annotations
 
@@ -16,6 +22,7 @@ import sys
 import time
 from pathlib import Path
 
+import numba
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ros2_ws" / "src" / "owc_sim"))
@@ -84,36 +91,55 @@ def bench_vmas(batch: int, seconds: float) -> float:
     return timed(step, batch, seconds)
 
 
+def set_threads(n: int) -> None:
+    torch.set_num_threads(n)
+    numba.set_num_threads(n)
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--seconds", type=float, default=2.0)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--threads", type=int, default=numba.config.NUMBA_NUM_THREADS,
+                   help="threads of the second round (default: every core numba sees)")
     args = p.parse_args()
 
     def median(fn) -> int:
         return round(statistics.median(fn() for _ in range(max(1, args.repeats))))
 
-    torch.set_num_threads(1)
-    print(f"torch {torch.__version__}, 1 thread, numba kernels: {kernels.HAVE_NUMBA}")
+    print(f"torch {torch.__version__}, numba {numba.__version__} "
+          f"(up to {args.threads} threads), "
+          f"numba kernels: {kernels.HAVE_NUMBA}")
     res: dict = {}
-    for b in (1, 64, 1024, 4096):
-        res[f"owc_b{b}"] = median(lambda: bench_owc(b, args.seconds))
-        print(f"owc_sim simple_spread OWC B={b:5d}: {res[f'owc_b{b}']:>10} env-steps/s")
-    for key, fn in (("mpe2_b1", lambda: bench_mpe2(args.seconds)),
-                    ("vmas_b1024", lambda: bench_vmas(1024, args.seconds))):
-        try:
-            res[key] = median(fn)
-            print(f"{key:>10}: {res[key]:>10} env-steps/s")
-        except Exception as exc:  # report exactly why a reference could not run
-            res[key] = None
-            res[key + "_error"] = f"{type(exc).__name__}: {exc}"
-            print(f"{key}: could not run: {res[key + '_error']}")
-    if res.get("vmas_b1024"):
-        res["ratio_b1024_vs_vmas"] = round(res["owc_b1024"] / res["vmas_b1024"], 3)
+    rounds = [1] + ([args.threads] if args.threads > 1 else [])
+    for threads in rounds:
+        set_threads(threads)
+        sfx = "" if threads == 1 else f"_t{threads}"
+        print(f"-- {threads} thread(s)")
+        for b in (1, 64, 1024, 4096):
+            res[f"owc_b{b}{sfx}"] = median(lambda: bench_owc(b, args.seconds))
+            print(f"owc_sim simple_spread OWC B={b:5d}: {res[f'owc_b{b}{sfx}']:>10} env-steps/s")
+        refs = [("vmas_b1024", lambda: bench_vmas(1024, args.seconds))]
+        if threads == 1:
+            refs.insert(0, ("mpe2_b1", lambda: bench_mpe2(args.seconds)))
+        for key, fn in refs:
+            key += sfx
+            try:
+                res[key] = median(fn)
+                print(f"{key:>13}: {res[key]:>10} env-steps/s")
+            except Exception as exc:  # report exactly why a reference could not run
+                res[key] = None
+                res[key + "_error"] = f"{type(exc).__name__}: {exc}"
+                print(f"{key}: could not run: {res[key + '_error']}")
+        if res.get("vmas_b1024" + sfx):
+            res["ratio_b1024_vs_vmas" + sfx] = round(res["owc_b1024" + sfx]
+                                                     / res["vmas_b1024" + sfx], 3)
     if res.get("mpe2_b1"):
         res["ratio_b1_vs_mpe2"] = round(res["owc_b1"] / res["mpe2_b1"], 2)
-    for key, goal, text in (("ratio_b1_vs_mpe2", 10.0, "B=1 vs MPE2 (goal >= 10x)"),
-                            ("ratio_b1024_vs_vmas", 1.0, "B=1024 vs VMAS (goal >= 1x)")):
+    goals = [("ratio_b1_vs_mpe2", 10.0, "B=1 vs MPE2, 1 thread (goal >= 10x)")]
+    goals += [("ratio_b1024_vs_vmas" + ("" if t == 1 else f"_t{t}"), 1.0,
+               f"B=1024 vs VMAS, {t} thread(s) (goal >= 1x)") for t in rounds]
+    for key, goal, text in goals:
         if key in res:
             print(f"{text}: {res[key]}x -> {'met' if res[key] >= goal else 'NOT met'}")
     print(json.dumps(res))

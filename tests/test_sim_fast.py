@@ -1,12 +1,14 @@
 """The fused numba path (core/fast.py: one kernel call per step / reset) against the unfused
 numba path (bit for bit) and the torch reference (within float tolerance), on random rollouts
-of every task and comm mode, with resets of chosen envs; and its tensors stay fresh."""
+of every task and comm mode, with resets of chosen envs; split over threads it gives the same
+numbers; its ring-buffer history carries over block boundaries; its tensors stay fresh."""
 import math
 
+import numba
 import pytest
 import torch
 
-from owc_sim.core import TASKS, EnvConfig, kernels, make_env
+from owc_sim.core import TASKS, EnvConfig, kernels, make_env, outputs
 
 pytestmark = pytest.mark.skipif(not kernels.HAVE_NUMBA, reason="numba not installed")
 
@@ -52,9 +54,19 @@ def _resync(src, dst, obs):
                        for k in ("scans", "topology", "heard", "comm_pos", "comm_dir")}
 
 
+@pytest.fixture(params=["blocks", "small_blocks"])
+def block_size(request, monkeypatch):
+    """Default output blocks, or blocks of MIN_K = 4 steps: then a new block starts inside an
+    episode and the first step of it copies the history over (at the default size only a
+    reset starts one here)."""
+    if request.param == "small_blocks":
+        monkeypatch.setattr(outputs, "MAX_K", outputs.MIN_K)
+    return request.param
+
+
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("comm, extra", COMMS)
-def test_fused_equals_unfused_numba_bit_for_bit(task, comm, extra):
+def test_fused_equals_unfused_numba_bit_for_bit(task, comm, extra, block_size):
     # The unfused path moves with torch's sin/cos (SLEEF) and takes reward distances with
     # torch.sqrt (not correctly rounded at vector width); the fused one uses libm sinf / cosf
     # and IEEE sqrt: up to 1 ulp apart. Steps that only turn (s = 0) must agree bit for bit in
@@ -62,6 +74,8 @@ def test_fused_equals_unfused_numba_bit_for_bit(task, comm, extra):
     # agree to float rounding, then ref is resynced.
     fused, ref = _pair(task, comm, extra, batch=3)
     ref.fused = False
+    if block_size == "small_blocks":
+        assert fused._fast.pool.k == outputs.MIN_K < fused.cfg.max_steps
     g = torch.Generator().manual_seed(7)
     _equal(fused.reset(), ref.reset(), "reset")
     for k in range(16):
@@ -139,6 +153,51 @@ def test_fused_matches_torch_reference(task, comm, extra):
         ref.world.view_dir = fused.world.view_dir.clone()
 
 
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("comm, extra", [COMMS[0], COMMS[1], COMMS[3]])
+def test_parallel_equals_serial_bit_for_bit(task, comm, extra, block_size):
+    # Envs are independent, so splitting them over threads (in chunks of kernels.CHUNK; B = 50
+    # leaves a short last chunk) must not change a single bit, moving steps included.
+    serial, par = _pair(task, comm, extra, batch=50, seed=3)
+    serial.parallel, par.parallel = False, True
+    g = torch.Generator().manual_seed(1)
+    _equal(serial.reset(), par.reset(), "reset")
+    for k in range(14):
+        act = _act(serial, g)
+        o1, r1, d1, i1 = serial.step(act)
+        o2, r2, d2, i2 = par.step(act)
+        _equal(o1, o2, k)
+        assert torch.equal(r1, r2) and torch.equal(d1, d2), k
+        assert all(torch.equal(i1[key], i2[key]) for key in i1), k
+        _same_state(serial, par, k)
+        if k in (4, 9):
+            _equal(serial.reset(env_index=[0, 17, 49]), par.reset(env_index=[0, 17, 49]), k)
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="one numba thread only")
+def test_parallel_numbers_do_not_depend_on_the_thread_count():
+    outs = []
+    for threads in (1, 2):
+        numba.set_num_threads(threads)
+        try:
+            env = make_env(EnvConfig(task="keep_away", batch_size=40, seed=8))
+            env.parallel = True
+            g = torch.Generator().manual_seed(2)
+            outs.append([env.reset()] + [env.step(_act(env, g))[0] for _ in range(6)])
+        finally:
+            numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for k, (o1, o2) in enumerate(zip(*outs)):
+        _equal(o1, o2, k)
+
+
+def test_parallel_is_the_default_from_parallel_min_batch():
+    from owc_sim.core.env import PARALLEL_MIN_BATCH
+    small = make_env(EnvConfig(batch_size=PARALLEL_MIN_BATCH - 1))
+    big = make_env(EnvConfig(batch_size=PARALLEL_MIN_BATCH))
+    assert small.fused and big.fused and not small.parallel
+    assert big.parallel == (kernels.num_threads() > 1)
+
+
 def _tensors(out):
     """Every tensor of a reset (Observation) or step (obs, reward, done, info) result."""
     if not isinstance(out, tuple):
@@ -147,10 +206,12 @@ def _tensors(out):
     return list(obs.to_dict().values()) + [rew, done] + list(info.values())
 
 
-@pytest.mark.parametrize("batch", [1, 700])
-def test_returned_tensors_are_never_overwritten(batch):
+@pytest.mark.parametrize("batch, parallel", [(1, False), (700, False), (700, True)])
+def test_returned_tensors_are_never_overwritten(batch, parallel, block_size):
+    # Kept results must keep their values while later steps write into ring buffers that
+    # share their history slots, and while blocks are recycled (B = 700: few steps a block).
     env = make_env(EnvConfig(task="predator_prey", batch_size=batch, max_steps=5))
-    env.fused = True  # B = 700: one step per output block, blocks recycled
+    env.fused, env.parallel = True, parallel
     g = torch.Generator().manual_seed(0)
     kept = [_tensors(env.reset())]
     world_pos = env.world.pos

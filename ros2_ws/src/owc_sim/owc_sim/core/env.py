@@ -21,10 +21,10 @@ from .world import World
 
 Index = Union[None, int, Sequence[int], torch.Tensor]
 
-# The fused path wins below this batch size (one call instead of ~60: 5-8x at B = 1); above it
-# the unfused numba path is as fast or faster (measured on the 2-core CI machine, B = 256 about
-# even, B = 1024 unfused ~25 % faster), so it stays the default there.
-FUSED_MAX_BATCH = 256
+# With numba, each step / reset is one fused kernel call at every batch size (fast.py); from
+# PARALLEL_MIN_BATCH envs on it is split over numba's threads (on the 2-core CI machine: B = 32
+# about even, B = 128 ~2x; below, the thread hand-off costs more than it saves).
+PARALLEL_MIN_BATCH = 32
 
 
 class BatchedEnv:
@@ -42,14 +42,16 @@ class BatchedEnv:
         self._hit: Optional[torch.Tensor] = None  # [B, A, W] entity index per pixel
         self._heard: Optional[torch.Tensor] = None  # [B, A, A] bool
         # numba kernels on CPU (see kernels.py); the torch reference otherwise. With numba,
-        # ``fused`` runs each step / reset as one kernel call (fast.py; default up to
-        # FUSED_MAX_BATCH envs); False runs the unfused numba path (torch glue + separate
-        # kernels). Both give the same numbers up to float rounding (tests/test_sim_fast.py)
-        # and may be switched at any time.
+        # ``fused`` runs each step / reset as one kernel call (fast.py), ``parallel`` splits
+        # that call over numba's threads (numba.set_num_threads / NUMBA_NUM_THREADS); fused
+        # False runs the unfused numba path (torch glue + separate kernels). All give the
+        # same numbers up to float rounding (tests/test_sim_fast.py) and may be switched at
+        # any time.
         self.use_numba = kernels.HAVE_NUMBA and self.device.type == "cpu"
         self.world.use_numba = self.use_numba
-        self.fused = self.use_numba and cfg.batch_size <= FUSED_MAX_BATCH
-        self.parallel = False
+        self.fused = self.use_numba
+        self.parallel = self.use_numba and cfg.batch_size >= PARALLEL_MIN_BATCH and \
+            kernels.num_threads() > 1
         self._fast = FastPath(self) if self.use_numba else None
         self._fast_owns = False  # the fused path holds the history (its last observation)
 

@@ -13,6 +13,7 @@ arrays updated in place; see world.StateField for how torch callers still see te
 from __future__ import annotations
 
 import math
+import threading
 from typing import Dict, Optional, Tuple
 
 import numpy as np
@@ -21,6 +22,10 @@ import torch
 from . import kernels
 from .observation import Observation
 from .outputs import OutputPool, steps_per_block
+
+# numba's workqueue threading layer (the one without OpenMP / TBB) must not be entered by two
+# threads at once: parallel kernel calls of all envs in a process take turns
+_PARALLEL_LOCK = threading.Lock()
 
 # (object, attribute, numpy dtype) of the state the kernels update
 _STATE = (("world", "pos", np.float32), ("world", "view_dir", np.float32),
@@ -169,10 +174,13 @@ class FastPath:
             res = (o[8], o[9], o[10], o[11], self._dummy[1])
         else:
             res = (o[8], o[9], o[10], self._dummy[0], o[11])
-        kernel = kernels.step_kernel_par if self.env.parallel else \
-            kernels.step_kernel
-        kernel(action, st, self.consts, self.params, hist, hist_at, fill_all, outs,
-               (o[1], o[2], o[3]), res, kk, self.hits, draw)
+        args = (action, st, self.consts, self.params, hist, hist_at, fill_all, outs,
+                (o[1], o[2], o[3]), res, kk, self.hits, draw)
+        if self.env.parallel:
+            with _PARALLEL_LOCK:
+                kernels.step_kernel_par(*args)
+        else:
+            kernels.step_kernel(*args)
         if changed:
             self._commit(st)
         g = pool.step_views(kk)
@@ -203,10 +211,13 @@ class FastPath:
         pool = self.pool
         kk, outs, hist, hist_at, fill_all = self._take(reset=True)
         o = pool.arrays
-        kernel = kernels.reset_kernel_par if self.env.parallel else \
-            kernels.reset_kernel
-        kernel(place, idx, u, self.lo, self.scale, st, self.consts, self.params, mask,
-               fill_all, hist, hist_at, outs, (o[1], o[2], o[3]), kk, self.hits, draw)
+        args = (place, idx, u, self.lo, self.scale, st, self.consts, self.params, mask,
+                fill_all, hist, hist_at, outs, (o[1], o[2], o[3]), kk, self.hits, draw)
+        if self.env.parallel:
+            with _PARALLEL_LOCK:
+                kernels.reset_kernel_par(*args)
+        else:
+            kernels.reset_kernel(*args)
         if changed:
             self._commit(st)
         self.prev = (outs, kk, pool.block)

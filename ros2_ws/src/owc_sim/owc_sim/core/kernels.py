@@ -26,14 +26,21 @@ import math
 import numpy as np
 
 try:  # optional dependency: the torch reference runs without it
+    import numba
     from numba import njit, prange
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - numba is in the bench/dev requirements
+    numba = None
     HAVE_NUMBA = False
     prange = range
 
     def njit(*_a, **_k):  # type: ignore[misc]
         return lambda f: f
+
+
+def num_threads() -> int:
+    """Threads the ``*_par`` kernels run on (numba.set_num_threads); 1 without numba."""
+    return numba.get_num_threads() if HAVE_NUMBA else 1
 
 # task / comm codes of the fused kernels
 TASK_CODE = {"simple_spread": 0, "predator_prey": 1, "keep_away": 2}
@@ -183,8 +190,11 @@ def _contact_env(pos, n_agents, radius, pair, push, iterations, half_size, shift
                 if not pair[i, m]:
                     continue
                 dx, dy = pos[i, 0] - pos[m, 0], pos[i, 1] - pos[m, 1]
-                dist = math.sqrt(dx * dx + dy * dy)
-                depth = radius[i] + radius[m] - dist
+                d2, rs = dx * dx + dy * dy, radius[i] + radius[m]
+                if d2 > rs * rs * 1.000001:  # clearly apart: skip the sqrt (the margin
+                    continue                 # leaves the boundary to the exact test below)
+                dist = math.sqrt(d2)
+                depth = rs - dist
                 if depth <= 0.0:
                     continue
                 if dist > 1e-9:
@@ -348,7 +358,7 @@ def overlap_kernel(pos, n_agents, radius, pair, contact):
 # Envs are independent, so every number is the same on any thread count (tests).
 PI32 = np.float32(math.pi)
 TWO_PI32 = np.float32(2 * math.pi)
-CHUNK = 32  # envs per parallel task: large enough that scheduling costs nothing
+CHUNK = 16  # envs per parallel task: enough that handing one to a thread costs little
 
 
 @njit(cache=True)

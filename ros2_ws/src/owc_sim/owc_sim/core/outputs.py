@@ -25,9 +25,8 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 import torch
 
-BLOCK_BYTES = 16 << 20  # target size of one block, all fields together
+BLOCK_BYTES = 32 << 20  # target size of one block, all fields together
 MIN_K, MAX_K = 4, 64  # steps per block
-GROUP = 8  # step views made at a time
 
 
 def _uses(t: torch.Tensor) -> int:
@@ -58,7 +57,7 @@ class OutputPool:
         self.arrays: List[np.ndarray] = []  # numpy views of the current block's tensors
         self.flats: List[np.ndarray] = []  # the same, flat (the kernels index by hand)
         self.stepped: List[torch.Tensor] = []  # [K, ...] views of the block's tensors
-        self.views: dict = {}  # group -> step views (see step_views)
+        self.views: Optional[list] = None  # views[k]: step k's tensors (see step_views)
         self.block: Optional[tuple] = None  # (tensors, arrays, base use counts, flats)
         self.retired: list = []
 
@@ -90,18 +89,14 @@ class OutputPool:
         return windows.movedim(-1, 3)  # [K, B, A, T, ...]
 
     def step_views(self, k: int) -> tuple:
-        """Step k's tensor of every field. Made GROUP steps at a time, as needed: a view
-        costs ~1 us, and a block is often renewed (at every reset) long before step K."""
-        g = k // GROUP
-        if g not in self.views:
-            lo = g * GROUP
-            n = min(GROUP, self.k - lo)
-            per_field = [s.narrow(0, lo, n).unbind(0) for s in self.stepped]
-            self.views[g] = list(zip(*per_field))
-        return self.views[g][k - g * GROUP]
+        """Step k's tensor of every field (made for the whole block at once: one unbind per
+        field; K is at most an episode, so a block's views are all used)."""
+        if self.views is None:
+            self.views = list(zip(*[s.unbind(0) for s in self.stepped]))
+        return self.views[k]
 
     def _renew(self) -> None:
-        self.views, self.stepped = {}, []  # drop our views before checking use counts
+        self.views, self.stepped = None, []  # drop our views before checking use counts
         if self.block is not None:
             self.retired.append(self.block)
         block = None
