@@ -11,12 +11,15 @@ of --seconds each (the machine is shared: single runs are noisy). Goals printed:
 without a suffix are the 1-thread figures, ``_t<N>`` the N-thread ones.
 
     .venv/bin/python benchmarks/sim_throughput.py [--seconds 2] [--repeats 3] [--threads N]
+        [--markdown results/sim_throughput.md]
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
+import platform
 import statistics
 import sys
 import time
@@ -102,7 +105,11 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--threads", type=int, default=numba.config.NUMBA_NUM_THREADS,
                    help="threads of the second round (default: every core numba sees)")
+    p.add_argument("--markdown", type=Path, default=None,
+                   help="also write the figures as a markdown table to this file")
     args = p.parse_args()
+    if args.threads < 1 or args.threads > numba.config.NUMBA_NUM_THREADS:
+        p.error(f"--threads must be in [1, {numba.config.NUMBA_NUM_THREADS}] (numba's cores)")
 
     def median(fn) -> int:
         return round(statistics.median(fn() for _ in range(max(1, args.repeats))))
@@ -139,10 +146,37 @@ def main() -> None:
     goals = [("ratio_b1_vs_mpe2", 10.0, "B=1 vs MPE2, 1 thread (goal >= 10x)")]
     goals += [("ratio_b1024_vs_vmas" + ("" if t == 1 else f"_t{t}"), 1.0,
                f"B=1024 vs VMAS, {t} thread(s) (goal >= 1x)") for t in rounds]
+    lines = []
     for key, goal, text in goals:
         if key in res:
-            print(f"{text}: {res[key]}x -> {'met' if res[key] >= goal else 'NOT met'}")
+            lines.append(f"{text}: {res[key]}x -> {'met' if res[key] >= goal else 'NOT met'}")
+            print(lines[-1])
+    if args.markdown:
+        write_markdown(args.markdown, res, rounds, lines, args)
     print(json.dumps(res))
+
+
+def write_markdown(path: Path, res: dict, rounds: list, verdicts: list, args) -> None:
+    """The figures as a table: one row per simulator and batch, one column per round."""
+    def cell(key: str) -> str:
+        return f"{res[key]:,}" if res.get(key) else "-"
+    head = "| env-steps/s | " + " | ".join(f"{t} thread{'s' if t > 1 else ''}"
+                                          for t in rounds) + " |"
+    rows = [head, "|---|" + "---|" * len(rounds)]
+    names = [(f"owc_sim simple_spread OWC, B = {b}", f"owc_b{b}") for b in (1, 64, 1024, 4096)]
+    names += [("MPE2 simple_spread_v3, B = 1", "mpe2_b1"),
+              ("VMAS simple_spread, B = 1024 (no camera)", "vmas_b1024")]
+    for label, key in names:
+        cells = [cell(key + ("" if t == 1 else f"_t{t}")) for t in rounds]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    cmd = (f".venv/bin/python benchmarks/sim_throughput.py --seconds {args.seconds:g} "
+           f"--repeats {args.repeats} --threads {args.threads} --markdown {path}")
+    text = ["# Simulator throughput", "", f"Made by `{cmd}` on {platform.node()} "
+            f"({os.cpu_count()} cores, {platform.processor() or platform.machine()}); each "
+            f"figure the median of {args.repeats} runs of {args.seconds:g} s. simple_spread, "
+            "N = 3, OWC links, 64-pixel scans over 100 deg for every agent every step, resets "
+            "every 20 steps.", ""] + rows + ["", *[f"- {v}" for v in verdicts], ""]
+    path.write_text("\n".join(text))
 
 
 if __name__ == "__main__":
