@@ -240,3 +240,25 @@ def test_world_state_writes_reach_the_fused_step():
     obs, _, _, _ = env.step(torch.zeros(2, 3, 2))
     assert obs.pos[0, 0].tolist() == [0.5, 0.5]
     assert obs.view_dir.abs().max() == 0.0
+
+
+def test_output_blocks_are_recycled_when_nothing_holds_them(monkeypatch):
+    # A training loop that copies each result and drops it must not allocate without bound:
+    # the pool writes into a retired block again once no tensor of it is referenced.
+    allocs = []
+    real = outputs.OutputPool._alloc
+    monkeypatch.setattr(outputs.OutputPool, "_alloc",
+                        lambda self: allocs.append(1) or real(self))
+    env = make_env(EnvConfig(task="simple_spread", batch_size=64, max_steps=20))
+    g = torch.Generator().manual_seed(0)
+    env.reset()
+    kept = None
+    for k in range(400):  # ~40 blocks' worth of steps
+        obs, _, done, _ = env.step(_act(env, g))
+        if k == 10:
+            kept = obs.scans  # one held observation keeps its block alive, and only it
+        if bool(done.all()):
+            env.reset()
+    assert env._fast.pool.k < 400 // 10
+    assert len(allocs) <= 4, len(allocs)
+    assert kept is not None and kept.shape[2] == env.cfg.history
