@@ -125,9 +125,9 @@ class FastPath:
         w["_exposed"] = sc["_exposed"] = False
         self._st = tuple(x for k in range(len(_STATE)) for x in (st[2 * k + 1],) * 2)
 
-    def _take(self, reset: bool) -> Tuple[int, tuple, tuple, bool]:
-        """(k, outs, hist, hist_at, fill_all) for the next result: k in the pool, the flat
-        history fields written and read, where the previous observation is in hist, and
+    def _take(self, reset: bool) -> Tuple[int, tuple, tuple, int, bool]:
+        """(k, outs, hist, pk, fill_all) for the next result: k in the pool, the flat history
+        fields written and read, the first slot of the previous observation in hist, and
         whether there is none (every slot gets the new frame). A reset, or a step after an
         observation not in the pool's current block, starts a new block (k = 0: all T slots
         are written)."""
@@ -168,13 +168,13 @@ class FastPath:
         st, changed = self._state()
         draw = self._draw()
         pool = self.pool
-        kk, outs, hist, hist_at, fill_all = self._take(reset=False)
+        kk, outs, hist, pk, fill_all = self._take(reset=False)
         o = pool.arrays
         if self.task == "simple_spread":
             res = (o[8], o[9], o[10], o[11], self._dummy[1])
         else:
             res = (o[8], o[9], o[10], self._dummy[0], o[11])
-        args = (action, st, self.consts, self.params, hist, hist_at, fill_all, outs,
+        args = (action, st, self.consts, self.params, hist, pk, fill_all, outs,
                 (o[1], o[2], o[3]), res, kk, self.hits, draw)
         if self.env.parallel:
             with _PARALLEL_LOCK:
@@ -209,10 +209,10 @@ class FastPath:
         st, changed = self._state()
         draw = self._draw()
         pool = self.pool
-        kk, outs, hist, hist_at, fill_all = self._take(reset=True)
+        kk, outs, hist, pk, fill_all = self._take(reset=True)
         o = pool.arrays
         args = (place, idx, u, self.lo, self.scale, st, self.consts, self.params, mask,
-                fill_all, hist, hist_at, outs, (o[1], o[2], o[3]), kk, self.hits, draw)
+                fill_all, hist, pk, outs, (o[1], o[2], o[3]), kk, self.hits, draw)
         if self.env.parallel:
             with _PARALLEL_LOCK:
                 kernels.reset_kernel_par(*args)
