@@ -44,6 +44,17 @@ def _params(*mods) -> List[nn.Parameter]:
     return out
 
 
+def _opts_state(opts: Dict[int, torch.optim.Optimizer]) -> dict:
+    """Optimiser states per team index, for a checkpoint."""
+    return {k: v.state_dict() for k, v in opts.items()}
+
+
+def _load_opts(opts: Dict[int, torch.optim.Optimizer], saved: dict) -> None:
+    """Inverse of _opts_state (a checkpoint's JSON keys may be strings)."""
+    for k, v in saved.items():
+        opts[int(k)].load_state_dict(v)
+
+
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     with torch.no_grad():
         t = list(target.parameters())
@@ -114,19 +125,16 @@ class OffPolicyLearner:
     # -- state for checkpoints ------------------------------------------------------------
     def state_dict(self) -> dict:
         return {"target": self.target.state_dict(),
-                "critic_opts": {k: v.state_dict() for k, v in self.critic_opts.items()},
-                "actor_opts": {k: v.state_dict() for k, v in self.actor_opts.items()},
-                "fg_opts": {k: v.state_dict() for k, v in self.fg.opts.items()},
+                "critic_opts": _opts_state(self.critic_opts),
+                "actor_opts": _opts_state(self.actor_opts),
+                "fg_opts": _opts_state(self.fg.opts),
                 "n_updates": self.n_updates}
 
     def load_state_dict(self, d: dict) -> None:
         self.target.load_state_dict(d["target"])
-        for k, v in d["critic_opts"].items():
-            self.critic_opts[int(k)].load_state_dict(v)
-        for k, v in d["actor_opts"].items():
-            self.actor_opts[int(k)].load_state_dict(v)
-        for k, v in d["fg_opts"].items():
-            self.fg.opts[int(k)].load_state_dict(v)
+        _load_opts(self.critic_opts, d["critic_opts"])
+        _load_opts(self.actor_opts, d["actor_opts"])
+        _load_opts(self.fg.opts, d["fg_opts"])
         self.n_updates = d["n_updates"]
 
     # -- data -----------------------------------------------------------------------------
@@ -232,15 +240,12 @@ class PPOLearner:
         self.n_updates = 0
 
     def state_dict(self) -> dict:
-        return {"opts": {k: v.state_dict() for k, v in self.opts.items()},
-                "fg_opts": {k: v.state_dict() for k, v in self.fg.opts.items()},
+        return {"opts": _opts_state(self.opts), "fg_opts": _opts_state(self.fg.opts),
                 "n_updates": self.n_updates}
 
     def load_state_dict(self, d: dict) -> None:
-        for k, v in d["opts"].items():
-            self.opts[int(k)].load_state_dict(v)
-        for k, v in d["fg_opts"].items():
-            self.fg.opts[int(k)].load_state_dict(v)
+        _load_opts(self.opts, d["opts"])
+        _load_opts(self.fg.opts, d["fg_opts"])
         self.n_updates = d["n_updates"]
 
     def record(self, obs, act_info, reward, prev_reward, done) -> None:

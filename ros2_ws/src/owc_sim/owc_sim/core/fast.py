@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import threading
-from typing import Dict, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 import torch
@@ -163,6 +163,14 @@ class FastPath:
         b, a = self.env.batch_size, self.world.n_agents
         return torch.rand(b, a, a, generator=self.env.generator).numpy()
 
+    def _run(self, serial, parallel, *args) -> None:
+        """The serial kernel, or (env.parallel) its parallel twin under the process lock."""
+        if self.env.parallel:
+            with _PARALLEL_LOCK:
+                parallel(*args)
+        else:
+            serial(*args)
+
     # -- step / reset --------------------------------------------------------------------------
     def step(self, action: np.ndarray):
         st, changed = self._state()
@@ -174,13 +182,9 @@ class FastPath:
             res = (o[8], o[9], o[10], o[11], self._dummy[1])
         else:
             res = (o[8], o[9], o[10], self._dummy[0], o[11])
-        args = (action, st, self.consts, self.params, hist, pk, fill_all, outs,
-                (o[1], o[2], o[3]), res, kk, self.hits, draw)
-        if self.env.parallel:
-            with _PARALLEL_LOCK:
-                kernels.step_kernel_par(*args)
-        else:
-            kernels.step_kernel(*args)
+        self._run(kernels.step_kernel, kernels.step_kernel_par,
+                  action, st, self.consts, self.params, hist, pk, fill_all, outs,
+                  (o[1], o[2], o[3]), res, kk, self.hits, draw)
         if changed:
             self._commit(st)
         g = pool.step_views(kk)
@@ -211,13 +215,9 @@ class FastPath:
         pool = self.pool
         kk, outs, hist, pk, fill_all = self._take(reset=True)
         o = pool.arrays
-        args = (place, idx, u, self.lo, self.scale, st, self.consts, self.params, mask,
-                fill_all, hist, pk, outs, (o[1], o[2], o[3]), kk, self.hits, draw)
-        if self.env.parallel:
-            with _PARALLEL_LOCK:
-                kernels.reset_kernel_par(*args)
-        else:
-            kernels.reset_kernel(*args)
+        self._run(kernels.reset_kernel, kernels.reset_kernel_par,
+                  place, idx, u, self.lo, self.scale, st, self.consts, self.params, mask,
+                  fill_all, hist, pk, outs, (o[1], o[2], o[3]), kk, self.hits, draw)
         if changed:
             self._commit(st)
         self.prev = (outs, kk, pool.block)

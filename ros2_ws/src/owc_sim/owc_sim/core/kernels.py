@@ -378,14 +378,20 @@ def _q_angle(d):
 
 @njit(cache=True)
 def _copy_state(b, st):
+    """State in -> out of env b, for the fields whose out is a new array (fast.py hands the
+    same array as in and out where the state is updated in place: nothing to copy)."""
     pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, cont_o, ever_i, ever_o = st
-    for e in range(pos_i.shape[1]):
-        pos_o[b, e, 0] = pos_i[b, e, 0]
-        pos_o[b, e, 1] = pos_i[b, e, 1]
-    for i in range(dir_i.shape[1]):
-        dir_o[b, i] = dir_i[b, i]
-        for m in range(cont_i.shape[2]):
-            cont_o[b, i, m] = cont_i[b, i, m]
+    if pos_i.ctypes.data != pos_o.ctypes.data:
+        for e in range(pos_i.shape[1]):
+            pos_o[b, e, 0] = pos_i[b, e, 0]
+            pos_o[b, e, 1] = pos_i[b, e, 1]
+    if dir_i.ctypes.data != dir_o.ctypes.data:
+        for i in range(dir_i.shape[1]):
+            dir_o[b, i] = dir_i[b, i]
+    if cont_i.ctypes.data != cont_o.ctypes.data:
+        for i in range(cont_i.shape[1]):
+            for m in range(cont_i.shape[2]):
+                cont_o[b, i, m] = cont_i[b, i, m]
     steps_o[b] = steps_i[b]
     ever_o[b] = ever_i[b]
 
