@@ -20,7 +20,8 @@ def spec(a=A, m=M, adv=()):
     return EnvSpec(n_agents=a, n_entities=m, history=T, scan_width=W,
                    is_adversary=[i in adv for i in range(a)], max_distance=[0.2] * a,
                    entity_names=[f"e{i}" for i in range(m)],
-                   palette=[[(i + 1) * 51 / 255.0, 0.0, 1.0] for i in range(m)])
+                   palette=[[(i + 1) * 51 / 255.0, 0.0, 1.0] for i in range(m)],
+                   world_state_dim=2 * m + 2 * a)
 
 
 def random_obs(b=B, a=A, m=M, seed=0, a_obs=None):

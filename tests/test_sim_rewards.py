@@ -19,7 +19,8 @@ def test_simple_spread_reward_is_eq1():
 
 
 def test_simple_spread_collision_penalty_and_move():
-    env = make_env(EnvConfig(task="simple_spread"))
+    """MPE's local term, when asked for (the default is the paper's eq. 1 without it)."""
+    env = make_env(EnvConfig(task="simple_spread", collision_penalty=1.0))
     env.reset()
     lms = torch.tensor([[0.9, 0.9], [0.9, -0.9], [-0.9, 0.9]])
     env.reset_world_at(0, agent_pos=[[0.0, 0.0], [0.25, 0.0], [-0.8, -0.8]],

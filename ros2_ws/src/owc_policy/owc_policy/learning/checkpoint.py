@@ -23,7 +23,7 @@ from .config import ARCH_FIELDS, TrainConfig
 from .features import EnvSpec
 from .policy import Policy
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: actor outputs are clipped, not tanh'ed (issue 13)
 FILE = "checkpoint.pt"
 
 

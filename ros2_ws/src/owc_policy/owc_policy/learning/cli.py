@@ -47,9 +47,10 @@ def parse(cls, argv=None, description: Optional[str] = None, extra=None):
         flag = "--" + f.name.replace("_", "-")
         if base is bool:
             p.add_argument(flag, type=_bool, nargs="?", const=True, default=default,
-                           help=docs.get(f.name, ""))
+                           help=docs.get(f.name, "").replace("%", "%%"))
         else:
-            p.add_argument(flag, type=kind, default=default, help=docs.get(f.name, ""))
+            p.add_argument(flag, type=kind, default=default,
+                          help=docs.get(f.name, "").replace("%", "%%"))
     if extra:
         extra(p)
     ns = p.parse_args(argv)

@@ -12,6 +12,7 @@ steps.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Optional
 
@@ -21,6 +22,7 @@ ALGOS = ("maddpg", "ddpg", "rmaddpg", "marl_trans")
 METHODS = ("vc", "base")
 COMMS = ("full", "owc", "none")
 TASKS = ("simple_spread", "predator_prey", "keep_away")
+CRITIC_INPUTS = ("state", "features")
 
 
 @dataclass
@@ -105,23 +107,52 @@ class TrainConfig:
     tau: float = 0.02
     """Ours (paper silent): Polyak rate of target networks (MPE uses 0.01 with far more
     updates; 0.02 propagates values twice as fast over our ~12K updates)."""
-    batch_size: int = 64
-    """Ours: sampled transitions per update. 64 per batched step of 16 envs replays each
-    transition ~4 times; one paper-size update costs ~30 ms on one core here (batch 1024:
-    ~0.5 s, which would allow only ~1800 updates in 15 min)."""
-    update_every: int = 1
-    """Ours: batched env steps between updates (1 = one update every 16 env steps)."""
-    buffer_size: int = 100_000
-    """Ours: replay capacity in transitions (last 5000 episodes, ~170 MB: scans as uint8)."""
+    batch_size: int = 256
+    """Ours: sampled transitions per update. Issue 13 measured one batch-256 update per 64 env
+    steps (``update_every`` 4 at 16 envs) against batch 64 every 16 steps: at equal wall time
+    the larger, rarer updates learn more (less noise per gradient step, a quarter of the
+    per-update overhead)."""
+    update_every: int = 4
+    """Ours: batched env steps between updates (4 = one update every 64 env steps at 16 envs)."""
+    buffer_size: int = 200_000
+    """Ours: replay capacity in transitions (last 10,000 episodes; scans stored as uint8)."""
     learning_starts: int = 4_000
     """Ours: env steps of uniform random actions before the first update (250 episodes)."""
     grad_clip: float = 1.0
     """Ours: max grad norm for actor and critic (MADDPG reference uses 0.5)."""
     expl_noise: float = 0.3
-    """Ours: std of Gaussian exploration noise on the actor's tanh pre-image outputs, decayed
-    linearly to ``expl_noise_final`` over training."""
+    """Ours: std of Gaussian exploration noise added to the actor's outputs (in [-1, 1] units,
+    before the clip that maps them to s and theta), decayed linearly to ``expl_noise_final``
+    over training."""
     expl_noise_final: float = 0.05
     """Ours: final exploration noise std."""
+    critic_input: str = "state"
+    """Centralised critics (maddpg, rmaddpg): ``state`` = the true world state (every entity's
+    position, every agent's view direction; ``BatchedEnv.state()``) plus all actions, an
+    asymmetric actor-critic (Pinto et al. 2018), which centralised training allows and which
+    is standard for sim-to-real: the actor still sees only its scans and messages, and the
+    conv encoder is trained through the actor. ``features`` = the paper's critic on every
+    agent's visual features (the encoder is trained by the critic). Issue 13 measured that
+    argmax_theta Q of the ``features`` critic pointed no closer to a landmark than chance.
+    DDPG's critic is decentralised and always reads the agent's own features."""
+    action_penalty: float = 0.1
+    """Ours: weight of mean(relu(|u| - 1)^2) in the actor loss. The actor's outputs u are used
+    clipped to [-1, 1] (s = S (u + 1) / 2), so the gradient of Q reaches every s in [0, S] in
+    full (a tanh squash gave median slopes of 0.03-0.08 and agents that could not stop); this
+    term pulls outputs that left the range back, where the clip has no gradient."""
+    target_noise: float = 0.1
+    """TD3's target policy smoothing: std of the Gaussian noise on the target actor's outputs
+    (in [-1, 1] units) in the critic target, clipped to +-``target_noise_clip``."""
+    target_noise_clip: float = 0.25
+    """Clip of the target policy noise."""
+    policy_delay: int = 2
+    """TD3's delayed actor updates: one actor (and target) update every this many critic
+    updates."""
+    lr_decay: bool = True
+    """Ours: learning rates decay linearly to ``lr_final_frac`` of their start over the run
+    (against late oscillation of the final policy, which is what is shipped and scored)."""
+    lr_final_frac: float = 0.1
+    """Final learning rate as a fraction of the initial one (with ``lr_decay``)."""
     # ---- visual coordination ---------------------------------------------------------
     n_directions: int = 36
     """*paper*: N_D = 36 candidate view directions, every 2 pi / N_D, relative to the current
@@ -138,6 +169,10 @@ class TrainConfig:
     only *that* an entity is somewhere in the ~100 deg FOV, so f cannot tell which of the
     36 candidates faces it; measured with f/g from eq. 2 alone, even an oracle distance s
     covered only 23% of the landmarks. Set False for the paper's inputs exactly."""
+    vc_random_prob_final: float = 0.1
+    """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
+    target is the search's greedy choice, stored beside the taken one, so exploration does
+    not leak into the target)."""
     fg_batch_size: int = 128
     """Ours: transitions per f / g update (one f and one g step per actor-critic update); f and
     g see no pixels, so this is cheap."""
@@ -167,9 +202,22 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         for name, allowed in (("task", TASKS), ("algo", ALGOS), ("comm", COMMS),
-                              ("method", METHODS)):
+                              ("method", METHODS), ("critic_input", CRITIC_INPUTS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"TrainConfig.{name}={getattr(self, name)!r}: allowed {allowed}")
+        for name in ("steps", "num_envs", "batch_size", "update_every", "policy_delay",
+                     "buffer_size"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be an integer >= 1")
+        for name in ("gamma", "tau", "lr_actor", "lr_critic", "lr_fg", "lr_final_frac",
+                     "expl_noise", "expl_noise_final", "target_noise", "target_noise_clip",
+                     "action_penalty", "vc_random_prob", "vc_random_prob_final"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be a finite number >= 0")
+        if not 0 < self.gamma < 1:
+            raise ValueError(f"--gamma={self.gamma!r}: must be in (0, 1)")
         if self.adv_method is not None and self.adv_method not in METHODS:
             raise ValueError(f"TrainConfig.adv_method={self.adv_method!r}: allowed {METHODS}")
 
@@ -195,4 +243,5 @@ class TrainConfig:
 ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width", "history",
                "conv_layers", "conv_filters", "conv_kernel", "conv_stride", "conv_padding",
                "mlp_layers", "mlp_hidden", "fg_layers", "fg_hidden", "lstm_hidden",
-               "attn_heads", "share_team_params", "n_directions", "f_scan_bearings")
+               "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
+               "critic_input")

@@ -32,6 +32,7 @@ class EnvSpec:
     max_distance: List[float]  # [A] m, S per agent
     entity_names: List[str]    # [M]
     palette: Optional[List[List[float]]] = None  # [M, 3] RGB in [0, 1] (f's scan bearings)
+    world_state_dim: int = 0   # length of BatchedEnv.state() (the state critic's input)
 
     @classmethod
     def from_env(cls, env) -> "EnvSpec":
@@ -41,7 +42,8 @@ class EnvSpec:
                    is_adversary=[bool(x) for x in env.is_adversary.tolist()],
                    max_distance=[float(x) for x in env.max_distance.tolist()],
                    entity_names=list(env.entity_names),
-                   palette=[[float(c) for c in row] for row in env.palette.tolist()])
+                   palette=[[float(c) for c in row] for row in env.palette.tolist()],
+                   world_state_dim=int(env.state_dim))
 
     @property
     def teams(self) -> List[List[int]]:

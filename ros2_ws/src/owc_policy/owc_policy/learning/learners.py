@@ -55,6 +55,12 @@ def _load_opts(opts: Dict[int, torch.optim.Optimizer], saved: dict) -> None:
         opts[int(k)].load_state_dict(v)
 
 
+def _scale_lr(opts: Dict[int, torch.optim.Optimizer], lr: float) -> None:
+    for opt in opts.values():
+        for group in opt.param_groups:
+            group["lr"] = lr
+
+
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     with torch.no_grad():
         t = list(target.parameters())
@@ -78,7 +84,6 @@ class FGTrainer:
         o, o2 = buf.obs(row, env), buf.obs(nrow, env)
         a = self.spec.n_agents
         _, state, comm = obs_vectors(o, None, a)
-        done = buf.get("done", row, env).bool()
         bins = buf.get("bins", row, env)
         r, pr = buf.get("reward", row, env), buf.get("prev_reward", row, env)
         for ti, opt in self.opts.items():
@@ -91,7 +96,8 @@ class FGTrainer:
             hist = hist.reshape(hist_g.shape[0], -1)
             s_next = o2.self_topology[:, sel].reshape(-1, self.spec.n_entities)
             b = bins[:, sel].reshape(-1)
-            mask = (~done)[:, None].expand(-1, len(sel)).reshape(-1)
+            # every sampled row has its true next row (final rows, replay.py)
+            mask = torch.ones(b.shape[0], dtype=torch.bool)
             lf = f_loss(team.f, hist, b.clamp_min(0), s_next, mask & (b >= 0))
             y = ((r - pr)[:, sel] > self.cfg.delta_r).reshape(-1)
             gmask = mask & torch.isfinite(pr[:, sel]).reshape(-1)
@@ -113,11 +119,18 @@ class OffPolicyLearner:
         for p in self.target.parameters():
             p.requires_grad_(False)
         self.buffer = ReplayBuffer(cfg.buffer_size, cfg.num_envs, generator)
+        self.gen = generator
+        # Which loss trains the conv encoder (and LSTM): the critic's when it reads the
+        # features, else the actor's (the state critic never sees a scan).
+        self.state_critic = cfg.algo != "ddpg" and cfg.critic_input == "state"
         self.critic_opts, self.actor_opts = {}, {}
         for ti, t in enumerate(policy.teams):
-            self.critic_opts[ti] = torch.optim.Adam(_params(t.encoder, t.lstm, t.critic),
-                                                    lr=cfg.lr_critic, foreach=True)
-            self.actor_opts[ti] = torch.optim.Adam(_params(t.actor), lr=cfg.lr_actor,
+            enc = [t.encoder, t.lstm]
+            crit = [t.critic] + ([] if self.state_critic else enc)
+            act = [t.actor] + (enc if self.state_critic else [])
+            self.critic_opts[ti] = torch.optim.Adam(_params(*crit), lr=cfg.lr_critic,
+                                                    foreach=True)
+            self.actor_opts[ti] = torch.optim.Adam(_params(*act), lr=cfg.lr_actor,
                                                    foreach=True)
         self.fg = FGTrainer(cfg, spec, policy)
         self.n_updates = 0
@@ -137,10 +150,22 @@ class OffPolicyLearner:
         _load_opts(self.fg.opts, d["fg_opts"])
         self.n_updates = d["n_updates"]
 
+    def set_lr_scale(self, scale: float) -> None:
+        """Learning rates = scale x their configured value (TrainConfig.lr_decay)."""
+        _scale_lr(self.critic_opts, self.cfg.lr_critic * scale)
+        _scale_lr(self.actor_opts, self.cfg.lr_actor * scale)
+        _scale_lr(self.fg.opts, self.cfg.lr_fg * scale)
+
     # -- data -----------------------------------------------------------------------------
-    def record(self, obs, act_info, reward, prev_reward, done) -> None:
+    def record(self, obs, act_info, reward, prev_reward, done, state=None,
+               final: bool = False) -> None:
+        """One batched transition (or, final=True, the true next observation after an
+        episode's last step: a next state only, see replay.py). state [B, S]: the true world
+        state of obs (BatchedEnv.state(); for the state critic)."""
+        extra = {"state": state} if state is not None else {}
         self.buffer.add(obs, act_info["theta_rel"], act_info["s"], act_info["bins"], reward,
-                        prev_reward, done, rnn=act_info.get("rnn_in"))
+                        prev_reward, done, rnn=act_info.get("rnn_in"), final=final,
+                        bins_greedy=act_info["bins_greedy"], **extra)
 
     def ready(self) -> bool:
         return self.buffer.size * self.cfg.num_envs >= min(self.cfg.learning_starts,
@@ -154,73 +179,118 @@ class OffPolicyLearner:
         return self.update()
 
     # -- update ---------------------------------------------------------------------------
-    def _critic_in(self, team: TeamModel, x: torch.Tensor, act: torch.Tensor, sel):
+    def _critic_in(self, x: torch.Tensor, state: Optional[torch.Tensor], act: torch.Tensor,
+                   sel) -> torch.Tensor:
         if self.cfg.algo == "ddpg":
             return torch.cat([x[:, sel], act[:, sel]], -1)            # [N, n, D+3]
+        if self.state_critic:
+            return torch.cat([state, act.reshape(act.shape[0], -1)], -1)  # [N, S + A*3]
         return torch.cat([x, act], -1).reshape(x.shape[0], -1)         # [N, A*(D+3)]
 
     def _q(self, team: TeamModel, critic_in: torch.Tensor) -> torch.Tensor:
         q = team.critic(critic_in)
         return q.squeeze(-1) if self.cfg.algo == "ddpg" else q         # [N, n]
 
-    def update(self) -> Dict[str, float]:
-        cfg, buf = self.cfg, self.buffer
-        row, env, nrow = buf.sample_index(cfg.batch_size)
-        o, o2 = buf.obs(row, env), buf.obs(nrow, env)
+    def _next_theta(self, team: TeamModel, nrow, env) -> torch.Tensor:
+        """vc: theta' = the search's greedy candidate at t+1 (not the explored one)."""
+        k = self.buffer.get("bins_greedy", nrow, env)[:, team.agents].clamp_min(0)
+        return self.policy.angles[k]
+
+    def _smooth(self, u: torch.Tensor) -> torch.Tensor:
+        """TD3 target policy smoothing: clipped Gaussian noise on the target's outputs."""
+        if self.cfg.target_noise <= 0:
+            return u
+        eps = torch.randn(u.shape, generator=self.gen) * self.cfg.target_noise
+        return u + eps.clamp(-self.cfg.target_noise_clip, self.cfg.target_noise_clip)
+
+    def sample(self, n: int) -> dict:
+        """A batch of n transitions with everything the update reads."""
+        buf = self.buffer
+        row, env, nrow = buf.sample_index(n)
         a = self.spec.n_agents
-        si, st, cm = obs_vectors(o, None, a)
-        si2, st2, cm2 = obs_vectors(o2, None, a)
-        md = self.policy.max_dist
-        th, s = buf.get("theta_rel", row, env), buf.get("s", row, env)
-        th2, s2 = buf.get("theta_rel", nrow, env), buf.get("s", nrow, env)
-        act = critic_action(th, s, md)
-        reward = buf.get("reward", row, env)
-        notdone = 1.0 - buf.get("done", row, env).float()
+        bt = {"row": row, "env": env, "nrow": nrow,
+              "x_in": obs_vectors(buf.obs(row, env), None, a),
+              "x2_in": obs_vectors(buf.obs(nrow, env), None, a),
+              "th": buf.get("theta_rel", row, env), "s": buf.get("s", row, env),
+              "th2": buf.get("theta_rel", nrow, env), "s2": buf.get("s", nrow, env),
+              "reward": buf.get("reward", row, env), "ws": None, "ws2": None}
+        bt["act"] = critic_action(bt["th"], bt["s"], self.policy.max_dist)
+        if self.state_critic:
+            bt["ws"], bt["ws2"] = buf.get("state", row, env), buf.get("state", nrow, env)
+        return bt
+
+    def _rnn(self, ti: int, row, env):
+        return (self.buffer.get(f"h{ti}", row, env), self.buffer.get(f"c{ti}", row, env))
+
+    @torch.no_grad()
+    def td_target(self, ti: int, bt: dict) -> torch.Tensor:
+        """y [N, n] = r + gamma Q'(s', a'). No transition of these tasks is terminal: every
+        episode ends by its time limit and its last step bootstraps from the true next
+        observation (replay.py's final rows), so nothing is masked here."""
+        team, tt = self.policy.teams[ti], self.target.teams[ti]
+        sel, md = team.agents, self.policy.max_dist
+        rnn2 = self._rnn(ti, bt["nrow"], bt["env"]) if team.lstm is not None else None
+        x2, _ = tt.features(*bt["x2_in"], rnn2)
+        th_next = self._next_theta(team, bt["nrow"], bt["env"]) if team.method == "vc" \
+            else bt["th2"][:, sel]
+        u2 = self._smooth(tt.actor(tt.actor_input(x2[:, sel], th_next)))
+        tr2, sd2 = squash(u2, team.method, md[sel], th_next)
+        act2 = critic_action(bt["th2"], bt["s2"], md).clone()
+        act2[:, sel] = critic_action(tr2, sd2, md[sel])
+        q2 = self._q(tt, self._critic_in(x2, bt["ws2"], act2, sel))
+        return bt["reward"][:, sel] + self.cfg.gamma * q2
+
+    def update(self) -> Dict[str, float]:
+        cfg = self.cfg
+        bt = self.sample(cfg.batch_size)
+        do_actor = self.n_updates % cfg.policy_delay == 0
         out: Dict[str, float] = {}
         for ti, team in enumerate(self.policy.teams):
-            tt = self.target.teams[ti]
             sel = team.agents
-            rnn = rnn2 = None
-            if team.lstm is not None:
-                rnn = (buf.get(f"h{ti}", row, env), buf.get(f"c{ti}", row, env))
-                rnn2 = (buf.get(f"h{ti}", nrow, env), buf.get(f"c{ti}", nrow, env))
-            x, _ = team.features(si, st, cm, rnn)                      # [N, A, D], grad
-            with torch.no_grad():
-                x2, _ = tt.features(si2, st2, cm2, rnn2)
-                th_next = th2[:, sel]
-                u2 = torch.tanh(tt.actor(tt.actor_input(x2[:, sel], th_next)))
-                tr2, sd2 = squash(u2, team.method, md[sel], th_next)
-                act2 = critic_action(th2, s2, md).clone()
-                act2[:, sel] = critic_action(tr2, sd2, md[sel])
-                q2 = self._q(tt, self._critic_in(tt, x2, act2, sel))
-                y = reward[:, sel] + cfg.gamma * notdone[:, None] * q2
-            q = self._q(team, self._critic_in(team, x, act, sel))
+            rnn = self._rnn(ti, bt["row"], bt["env"]) if team.lstm is not None else None
+            need_x = do_actor or not self.state_critic
+            x = team.features(*bt["x_in"], rnn)[0] if need_x else None  # [N, A, D], grad
+            y = self.td_target(ti, bt)
+            q = self._q(team, self._critic_in(x, bt["ws"], bt["act"], sel))
             lc = ((q - y) ** 2).mean()
             self.critic_opts[ti].zero_grad()
             lc.backward()
-            nn.utils.clip_grad_norm_(_params(team.encoder, team.lstm, team.critic),
-                                     cfg.grad_clip)
+            nn.utils.clip_grad_norm_(self._opt_params(self.critic_opts[ti]), cfg.grad_clip)
             self.critic_opts[ti].step()
-            # actor: detached features, own team's actions from the actor
-            xd = x.detach()
-            th_own = th[:, sel]
-            pre = team.actor(team.actor_input(xd[:, sel], th_own))
-            tr, sd = squash(torch.tanh(pre), team.method, md[sel], th_own)
-            act_pi = act.clone()
-            act_pi[:, sel] = critic_action(tr, sd, md[sel])
-            qa = self._q(team, self._critic_in(team, xd, act_pi, sel))
-            la = -qa.mean() + 1e-3 * (pre ** 2).mean()
-            self.actor_opts[ti].zero_grad()
-            la.backward()
-            nn.utils.clip_grad_norm_(_params(team.actor), cfg.grad_clip)
-            self.actor_opts[ti].step()
-            team.critic.zero_grad(set_to_none=True)
-            out[f"critic_loss{ti}"], out[f"actor_loss{ti}"] = lc.item(), la.item()
-            out[f"q{ti}"] = q.mean().item()
-        soft_update(self.target, self.policy, cfg.tau)
-        out.update(self.fg.update(buf))
+            out[f"critic_loss{ti}"], out[f"q{ti}"] = lc.item(), q.mean().item()
+            if do_actor:
+                out[f"actor_loss{ti}"] = self._actor_step(ti, team, x, bt["ws"], bt["th"],
+                                                          bt["act"])
+        if do_actor:
+            soft_update(self.target, self.policy, cfg.tau)
+        out.update(self.fg.update(self.buffer))
         self.n_updates += 1
         return out
+
+    @staticmethod
+    def _opt_params(opt: torch.optim.Optimizer) -> List[nn.Parameter]:
+        return [p for g in opt.param_groups for p in g["params"]]
+
+    def _actor_step(self, ti: int, team: TeamModel, x, ws, th, act) -> float:
+        """Deterministic policy gradient through the (just updated) critic. With the state
+        critic the features keep their graph, so this loss trains the encoder too."""
+        sel, md = team.agents, self.policy.max_dist
+        xa = x if self.state_critic else x.detach()
+        th_own = th[:, sel]
+        pre = team.actor(team.actor_input(xa[:, sel], th_own))
+        tr, sd = squash(pre, team.method, md[sel], th_own)
+        act_pi = act.clone()
+        act_pi[:, sel] = critic_action(tr, sd, md[sel])
+        qa = self._q(team, self._critic_in(xa, ws, act_pi, sel))
+        out_of_range = torch.relu(pre.abs() - 1.0)
+        la = -qa.mean() + self.cfg.action_penalty * (out_of_range ** 2).mean()
+        opt = self.actor_opts[ti]
+        opt.zero_grad()
+        la.backward()
+        nn.utils.clip_grad_norm_(self._opt_params(opt), self.cfg.grad_clip)
+        opt.step()
+        team.critic.zero_grad(set_to_none=True)
+        return la.item()
 
 
 class PPOLearner:
@@ -248,12 +318,23 @@ class PPOLearner:
         _load_opts(self.fg.opts, d["fg_opts"])
         self.n_updates = d["n_updates"]
 
-    def record(self, obs, act_info, reward, prev_reward, done) -> None:
+    def set_lr_scale(self, scale: float) -> None:
+        _scale_lr(self.opts, self.cfg.ppo_lr * scale)
+        _scale_lr(self.fg.opts, self.cfg.lr_fg * scale)
+
+    def record(self, obs, act_info, reward, prev_reward, done, state=None,
+               final: bool = False) -> None:
+        """A transition, or (final) the observation after the episode's time limit, whose
+        value V(s_T) bootstraps the last step (a truncation, not a terminal state)."""
         self.buffer.add(obs, act_info["theta_rel"], act_info["s"], act_info["bins"], reward,
                         prev_reward, done, u=act_info["u"], logp=act_info["logp"],
-                        value=act_info["value"])
-        self.rollout_len += 1
-        self._last_done = bool(done.all())
+                        value=act_info["value"], final=final,
+                        bins_greedy=act_info["bins_greedy"])
+        if final:
+            self._last_done = True
+        else:
+            self.rollout_len += 1
+            self._last_done = False
 
     def on_step(self, iteration: int, env_steps: int) -> Optional[Dict[str, float]]:
         if not (self.rollout_len > 0 and self._last_done):
@@ -267,7 +348,8 @@ class PPOLearner:
     def update(self) -> Dict[str, float]:
         cfg, buf = self.cfg, self.buffer
         n_t, b = self.rollout_len, cfg.num_envs
-        rows = buf.last_rows(n_t)
+        rows = buf.last_rows(n_t + 1)          # the rollout's transitions, then its final row
+        final_row, rows = rows[-1], rows[:-1]
         d = buf.data
         out: Dict[str, float] = {}
         for ti, team in enumerate(self.policy.teams):
@@ -275,14 +357,15 @@ class PPOLearner:
             n = len(sel)
             rew = d["reward"][rows][:, :, sel]                          # [T, B, n]
             val = d["value"][rows][:, :, sel]
-            done = d["done"][rows].float()[:, :, None].expand(-1, -1, n)
+            v_final = d["value"][final_row][:, sel]                    # [B, n] V(s_T)
             adv = torch.zeros_like(rew)
             last = torch.zeros(b, n)
+            # GAE over one episode; its end is a time limit, so the last step bootstraps
+            # from V(s_T) (no state of these tasks is terminal).
             for t in reversed(range(n_t)):
-                nv = val[t + 1] if t + 1 < n_t else torch.zeros(b, n)
-                nd = 1.0 - done[t]
-                delta = rew[t] + cfg.gamma * nv * nd - val[t]
-                last = delta + cfg.gamma * cfg.ppo_lambda * nd * last
+                nv = val[t + 1] if t + 1 < n_t else v_final
+                delta = rew[t] + cfg.gamma * nv - val[t]
+                last = delta + cfg.gamma * cfg.ppo_lambda * last
                 adv[t] = last
             ret = adv + val
             flat = n_t * b

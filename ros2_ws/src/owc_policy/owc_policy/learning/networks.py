@@ -3,7 +3,8 @@
 - ``ConvEncoder``: 4 x Conv1d(64 filters, kernel 4) over the T stacked scans, shared by the
   actor and the critic of a team (the critic trains it, the actor reads it detached).
 - ``MLP``: n linear layers (ReLU between), used for actor / critic (5 x 256) and f / g (4 x 256).
-- ``Actor``: [conv features, own state, communication features (, theta)] -> tanh outputs.
+- ``Actor``: [conv features, own state, communication features (, theta)] -> linear outputs
+  (the caller clips them to [-1, 1], policy.squash).
   vc: one output (s); base: two (theta, s).
 - ``Critic``: centralised (MADDPG / R-MADDPG: all agents' features and actions -> one Q per team
   agent) or decentralised (DDPG: own features and action -> own Q).
@@ -60,7 +61,7 @@ class ConvEncoder(nn.Module):
 
 
 class Actor(nn.Module):
-    """Deterministic actor: returns the tanh pre-image (caller squashes, adds noise)."""
+    """Deterministic actor: returns linear outputs (caller adds noise, squashes)."""
 
     def __init__(self, n_in: int, n_out: int, hidden: int, layers: int) -> None:
         super().__init__()

@@ -6,7 +6,10 @@ the policy node all call it, so the 36-angle search is the same everywhere.
 
 Action pipeline per agent (Sec. III-A / III-D): choose the new view direction theta (vc: f/g
 search over N_D candidates relative to the current view; base: the actor's first output,
-pi * tanh), then the distance s = S * (tanh(u) + 1) / 2 along theta. The env receives the
+pi * u wrapped), then the distance s = S * (clip(u, -1, 1) + 1) / 2 along theta. The actor's
+outputs u are linear (no tanh): a clip keeps the slope of s in u at 1 up to both ends, so the
+critic's gradient can stop an agent exactly (a tanh saturated; issue 13), and the actor loss
+pulls outputs that leave [-1, 1] back (TrainConfig.action_penalty). The env receives the
 absolute theta = view_dir + theta_rel.
 """
 from __future__ import annotations
@@ -56,6 +59,11 @@ class TeamModel(nn.Module):
             self.critic = MLP(self.agent_dim + extra, 1, cfg.mlp_hidden, cfg.mlp_layers)
         elif cfg.algo == "ddpg":
             self.critic = Critic(self.agent_dim + 3, 1, cfg.mlp_hidden, cfg.mlp_layers)
+        elif cfg.critic_input == "state":  # centralised, asymmetric: true state + all actions
+            if spec.world_state_dim < 1:
+                raise ValueError("critic_input 'state' needs EnvSpec.world_state_dim")
+            self.critic = Critic(spec.world_state_dim + a * 3, len(agents), cfg.mlp_hidden,
+                                 cfg.mlp_layers)
         else:  # centralised: every agent's features and action -> Q per team agent
             self.critic = Critic(a * (self.agent_dim + 3), len(agents), cfg.mlp_hidden,
                                  cfg.mlp_layers)
@@ -105,7 +113,8 @@ class TeamModel(nn.Module):
 
 def squash(u: torch.Tensor, method: str, max_dist: torch.Tensor,
            theta_rel: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, torch.Tensor]:
-    """actor output in [-1, 1] (already tanh'ed, noise added) -> (theta_rel rad, s m)."""
+    """Actor output u (linear, noise added; [-1, 1] is the used range) -> (theta_rel rad, s m).
+    vc: u = (s,); base: u = (theta, s), theta_rel = wrap(pi u) (periodic, slope pi)."""
     if method == "vc":
         s_unit = u[..., 0]
     else:
@@ -183,7 +192,8 @@ class Policy(nn.Module):
 
         deterministic=False adds Gaussian noise of std ``self.noise_std`` (DDPG family) or
         samples the Gaussian policy (MARL-TRANS), and for vc takes a random candidate with
-        probability ``vc_random_prob``. return_info adds a dict with theta_rel, bins, u.
+        probability ``vc_random_prob``. return_info adds a dict with theta_rel, bins (taken),
+        bins_greedy (the search's choice before any random candidate), u.
         """
         a_obs = obs.pos.shape[1]
         agents = list(range(a_obs)) if agents is None else list(agents)
@@ -194,6 +204,7 @@ class Policy(nn.Module):
         theta_rel = torch.zeros(b, a_obs, device=dev)
         s = torch.zeros(b, a_obs, device=dev)
         bins = torch.full((b, a_obs), -1, dtype=torch.long, device=dev)
+        bins_greedy = bins.clone()
         u_all = torch.zeros(b, a_obs, 2, device=dev)
         logp = torch.zeros(b, a_obs, device=dev)
         value = torch.zeros(b, a_obs, device=dev)
@@ -227,6 +238,7 @@ class Policy(nn.Module):
                 hist_g = g_history(st, cm, ag_idx, self.spec.history, self.spec.n_agents)
                 k_best = search(team.f, team.g, hist, hist_g.reshape(b * len(sel), -1))
                 k_best = k_best.reshape(b, len(sel))
+                bins_greedy[:, sel] = k_best
                 if not deterministic and vc_random_prob > 0:
                     rnd = torch.rand(b, len(sel), generator=generator, device=dev)
                     k_rand = torch.randint(0, self.cfg.n_directions, (b, len(sel)),
@@ -244,21 +256,17 @@ class Policy(nn.Module):
                 value[:, sel] = team.critic(team.actor_input(x, th)).squeeze(-1)
                 u = pre.clamp(-1, 1)
             else:
-                u = torch.tanh(mean)
+                u = mean
                 if not deterministic and self.noise_std > 0:
                     u = u + self.noise_std * torch.randn(u.shape, generator=generator,
                                                          device=dev)
-                    if team.method == "base":
-                        u = torch.cat([wrap(math.pi * u[..., :1]) / math.pi,
-                                       u[..., 1:].clamp(-1, 1)], -1)
-                    else:
-                        u = u.clamp(-1, 1)
                 pre = u
             tr, sd = squash(u, team.method, md, th)
             theta_rel[:, sel], s[:, sel] = tr, sd
             u_all[:, sel, :team.n_act] = pre
         action = torch.stack([wrap(obs.view_dir + theta_rel), s], -1)
         if return_info:
-            return action, {"theta_rel": theta_rel, "s": s, "bins": bins, "u": u_all,
+            return action, {"theta_rel": theta_rel, "s": s, "bins": bins,
+                            "bins_greedy": bins_greedy, "u": u_all,
                             "logp": logp, "value": value, "rnn_in": rnn_in}
         return action

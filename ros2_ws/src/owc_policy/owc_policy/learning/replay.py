@@ -1,10 +1,11 @@
 """Replay buffer of batched env steps, stored row by row (one row = B envs at one step).
 
 The next observation of row i is row i+1 of the same env, so observations are stored once
-(not as obs / next-obs pairs). That is valid because the envs are reset together after
-``done`` and terminal transitions do not bootstrap: the row after a terminal one holds the
-reset observation, which is only used as "next" where done is False. Scans are stored as
-uint8 (the palette is multiples of 51/255, exact); topology and heard as bool.
+(not as obs / next-obs pairs). Episodes end only by their time limit (a truncation, which
+bootstraps: Gymnasium's truncated, not terminated), so after the last step of an episode the
+trainer adds a *final* row holding the true next observation (``add(..., final=True)``); a final
+row is a next state only, never sampled as a transition. Scans are stored as uint8 (the palette
+is multiples of 51/255, exact); topology and heard as bool.
 
 Per row: the Observation fields, the taken action relative to the view direction
 (theta_rel rad, s m), the candidate index (vc, else -1), reward [B, A], the previous step's
@@ -32,6 +33,7 @@ class ReplayBuffer:
         self.ptr = 0
         self.size = 0
         self.gen = generator
+        self.final = torch.zeros(self.rows, dtype=torch.bool)  # [rows] next-state-only rows
 
     def _alloc(self, name: str, value: torch.Tensor, dtype=None) -> None:
         dtype = dtype or _DTYPES.get(name, value.dtype if value.dtype != torch.float64
@@ -39,7 +41,7 @@ class ReplayBuffer:
         self.data[name] = torch.zeros(self.rows, *value.shape, dtype=dtype)
 
     def add(self, obs, theta_rel, s, bins, reward, prev_reward, done,
-            rnn: Optional[Dict[int, tuple]] = None, **extra) -> None:
+            rnn: Optional[Dict[int, tuple]] = None, final: bool = False, **extra) -> None:
         row = {f: getattr(obs, f) for f in OBS_FIELDS}
         row["scans"] = torch.round(row["scans"] * 255.0)
         row.update(theta_rel=theta_rel, s=s, bins=bins, reward=reward,
@@ -51,6 +53,7 @@ class ReplayBuffer:
                 dtype = torch.float16 if k[0] in "hc" and k[1:].isdigit() else None
                 self._alloc(k, v, dtype)
             self.data[k][self.ptr] = v.detach().to(self.data[k].dtype)
+        self.final[self.ptr] = final
         self.ptr = (self.ptr + 1) % self.rows
         self.size = min(self.size + 1, self.rows)
 
@@ -59,10 +62,13 @@ class ReplayBuffer:
 
     def sample_index(self, n: int):
         """(row [n], env [n], next_row [n]) of transitions whose next row exists."""
-        # valid rows: all written rows except the newest one
-        k = torch.randint(0, self.size - 1, (n,), generator=self.gen)
+        # valid rows: all written rows except the newest one and the final (next-only) rows
         oldest = (self.ptr - self.size) % self.rows
-        row = (oldest + k) % self.rows
+        rows = (oldest + torch.arange(self.size - 1)) % self.rows
+        rows = rows[~self.final[rows]]
+        if rows.numel() == 0:
+            raise RuntimeError("replay buffer holds no complete transition yet")
+        row = rows[torch.randint(0, rows.numel(), (n,), generator=self.gen)]
         env = torch.randint(0, self.num_envs, (n,), generator=self.gen)
         return row, env, (row + 1) % self.rows
 

@@ -45,12 +45,15 @@ def log_columns(cfg: TrainConfig, n_teams: int) -> List[str]:
 
 def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 1000) -> Dict:
     from owc_sim.core import make_env
-    torch.set_num_threads(1)
+    torch.set_num_threads(1)  # one core per run; see also env.parallel below
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     run_dir = Path(cfg.runs_dir) / cfg.run_name
     run_dir.mkdir(parents=True, exist_ok=True)
     env = make_env(env_config(cfg, cfg.num_envs, cfg.seed))
+    # The env's parallel kernels and torch would fight over the same cores (issue 13 measured
+    # 1.8 s instead of 0.1 s per update): a run steps its env on its own thread.
+    env.parallel = False
     spec = EnvSpec.from_env(env)
     policy = Policy(cfg, spec)
     learner = make_learner(cfg, spec, policy, gen)
@@ -97,10 +100,14 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
     next_save = (env_steps // cfg.save_every + 1) * cfg.save_every
     bar = tqdm(total=cfg.steps, initial=env_steps, disable=not cfg.progress, unit="step",
                desc=cfg.run_name, mininterval=2.0)
+    state = env.state()
     while env_steps < cfg.steps:
         frac = min(1.0, env_steps / max(1, cfg.steps))
         policy.noise_std = cfg.expl_noise + frac * (cfg.expl_noise_final - cfg.expl_noise)
-        action, info = policy.act(obs, deterministic=False, vc_random_prob=cfg.vc_random_prob,
+        if cfg.lr_decay:
+            learner.set_lr_scale(1.0 + frac * (cfg.lr_final_frac - 1.0))
+        vc_p = cfg.vc_random_prob + frac * (cfg.vc_random_prob_final - cfg.vc_random_prob)
+        action, info = policy.act(obs, deterministic=False, vc_random_prob=vc_p,
                                   generator=gen, return_info=True)
         if off_policy and env_steps < cfg.learning_starts:  # uniform random warm-up
             md = policy.max_dist
@@ -116,7 +123,14 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
             info["s"] = torch.rand(b, spec.n_agents, generator=gen) * md
             action = torch.stack([wrap(obs.view_dir + info["theta_rel"]), info["s"]], -1)
         next_obs, reward, done, env_info = env.step(action)
-        learner.record(obs, info, reward, prev_reward, done)
+        next_state = env.state()
+        learner.record(obs, info, reward, prev_reward, done, state)
+        if bool(done.any()):
+            # The time limit truncates: the true next observation is stored as a next state
+            # only (replay.py), with the policy's greedy choice at it for the critic target.
+            _, fin = policy.act(next_obs, deterministic=True, return_info=True)
+            learner.record(next_obs, fin, torch.zeros_like(reward), reward, done, next_state,
+                           final=True)
         prev_reward = reward
         env_steps += b
         iteration += 1
@@ -130,11 +144,12 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
             recent_ret.append(float(ep_ret.mean()))
             recent_succ.append(float(env_info["success"].float().mean()))
             obs = env.reset()
+            state = env.state()
             policy.reset()
             prev_reward = torch.full_like(prev_reward, float("nan"))
             ep_ret.zero_()
         else:
-            obs = next_obs
+            obs, state = next_obs, next_state
         bar.update(b)
         if env_steps >= next_log or env_steps >= cfg.steps:
             next_log += cfg.log_every

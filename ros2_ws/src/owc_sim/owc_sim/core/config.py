@@ -40,6 +40,9 @@ class EnvConfig:
     field_half_size: float = 1.0         # field is [-L, L]^2 m; agent centres are clamped in it
     cover_threshold: float = 0.1         # m, landmark covered / reached (MPE's benchmark value)
     contact_iterations: int = 4          # passes of overlap resolution per step
+    collision_penalty: float = 0.0       # simple_spread: reward per other agent touched; 0 =
+    # the paper's eq. (1) exactly. MPE's local term is 1.0; judged on the proposed positions it
+    # also punishes a standing agent that is bumped and drowned the team signal (issue 13).
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -64,6 +67,8 @@ class EnvConfig:
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
                 _fail(name, value, "None or a finite number > 0")
+        if not (math.isfinite(self.collision_penalty) and self.collision_penalty >= 0):
+            _fail("collision_penalty", self.collision_penalty, "a finite number >= 0")
         for name in ("field_half_size", "cover_threshold"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):

@@ -203,6 +203,20 @@ class BatchedEnv:
                            comm_dir=b["comm_dir"])
 
     @property
+    def state_dim(self) -> int:
+        """Length of ``state()``: 2 per entity + 2 per agent."""
+        return 2 * self.n_entities + 2 * self.n_agents
+
+    def state(self) -> torch.Tensor:
+        """[B, 2E + 2A] the true world state after the last reset / step, for a centralised
+        critic in training only (no agent observes it): every entity's position (m, field
+        frame; agents first), then cos / sin of every agent's view direction."""
+        w = self.world
+        vd = w.view_dir
+        return torch.cat([w.pos.reshape(self.batch_size, -1), torch.cos(vd), torch.sin(vd)],
+                         -1).to(torch.float32)
+
+    @property
     def hits(self) -> torch.Tensor:
         """[B, A, W] entity index seen by each pixel now (n_entities = background)."""
         if self._fast_owns and self._hit is None:

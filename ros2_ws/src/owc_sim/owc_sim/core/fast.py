@@ -58,7 +58,7 @@ class FastPath:
                        np.array([kernels.TASK_CODE[cfg.task], kernels.COMM_CODE[cfg.comm],
                                  cfg.contact_iterations, cfg.max_steps, cfg.history], np.int64),
                        np.array([env.fov, math.cos(env.rx_fov / 2), rng2, cfg.field_half_size]),
-                       np.array([cfg.cover_threshold, p_ok], f32))
+                       np.array([cfg.cover_threshold, p_ok, cfg.collision_penalty], f32))
         # placement: value = lo + scale * u per entity (agents, fixed entities), then view dir
         lim = cfg.field_half_size
         lo, scale = [], []

@@ -224,7 +224,7 @@ def _overlap_env(pos, n_agents, radius, pair, contact):
 
 
 @njit(cache=True)
-def _reward_env(task, pos, contact, n_a, thr, ever, rew):
+def _reward_env(task, pos, contact, n_a, thr, pen, ever, rew):
     """Reward [A] of the step just taken and the info of env b -> (ever, f, f2, flag)."""
     n_e = pos.shape[0]
     if task == 0:  # simple_spread: eq. (1) shared, minus own contacts with other agents
@@ -246,7 +246,7 @@ def _reward_env(task, pos, contact, n_a, thr, ever, rew):
             for j in range(n_a):
                 if contact[i, j]:
                     c += 1
-            rew[i] = team - np.float32(c)
+            rew[i] = np.float32(team - pen * np.float32(c))
         n_l = n_e - n_a
         cov = np.float32(cnt) / np.float32(n_l) if n_l > 0 else np.float32(np.nan)
         return ever, cov, dsum, False
@@ -339,7 +339,8 @@ def overlap_kernel(pos, n_agents, radius, pair, contact):
 #            max_dist [A], can_comm [A])
 #     params (co [W], so [W], ipar int64 [task, comm, iterations, max_steps, T],
 #            fpar float64 [fov, cos(rx_fov/2), max_range^2, field half size],
-#            f32par float32 [cover threshold, frame success probability])
+#            f32par float32 [cover threshold, frame success probability,
+#                   collision penalty])
 #     outs   the history fields (scans, topology, heard, comm_pos, comm_dir) of the output
 #            block: flat 1-D views of C-contiguous [L, B, A, ...] ring buffers (L slots)
 #     kk     the new observation is slots kk..kk+T-1 of outs (its newest kk+T-1) and index
@@ -523,8 +524,8 @@ def _step_range(b0, b1, action, st, consts, params, hist, pk, fill_all, outs, no
         _overlap_env(pos, n_a, radius, pair, cont_o[b])
         _contact_env(pos, n_a, radius, pair, push, iters, fpar[3], shift)
         steps_o[b] = steps_i[b] + 1
-        ever, f, f2, flag = _reward_env(task, pos, cont_o[b], n_a, f32par[0], ever_o[b],
-                                        o_rew[kk, b])
+        ever, f, f2, flag = _reward_env(task, pos, cont_o[b], n_a, f32par[0], f32par[2],
+                                        ever_o[b], o_rew[kk, b])
         ever_o[b], o_f[kk, b], o_f2[kk, b], o_b[kk, b] = ever, f, f2, flag
         o_done[kk, b] = steps_o[b] >= max_steps
         _observe_env(b, mode, pos, dir_o[b], consts, params, draw, zbuf, lnk, q, hits,

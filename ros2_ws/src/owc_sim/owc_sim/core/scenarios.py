@@ -2,8 +2,8 @@
 
 Sizes follow MPE's simple_* tasks. S (max step distance) defaults to 0.2 m for good agents,
 so any landmark in the 2 m field is reachable in about 10 of the 20 steps; the predator-prey
-adversary is faster (0.25 m). Rewards: good agents share the team reward (plus their own
-collision penalty in simple_spread, as MPE's local term); the adversary has its own reward.
+adversary is faster (0.25 m). Rewards: good agents share the team reward (plus, if configured, their
+own collision penalty in simple_spread, MPE's local term); the adversary has its own reward.
 """
 from __future__ import annotations
 
@@ -71,7 +71,8 @@ class Scenario:
 
 
 class SimpleSpread(Scenario):
-    """N agents cover N landmarks. Reward eq. (1) shared, minus 1 per agent touched (MPE)."""
+    """N agents cover N landmarks. Reward eq. (1) shared; ``collision_penalty`` per other agent
+    touched (MPE's local term) only when the config asks for it (default 0: the paper)."""
     agent_size, landmark_size = 0.15, 0.05
 
     def make_world(self) -> EntitySpec:
@@ -92,7 +93,7 @@ class SimpleSpread(Scenario):
         team = -self._min_dists(world).sum(-1)  # [B] eq. (1)
         a = world.n_agents
         hits = world.contact[:, :, :a].sum(-1).to(torch.float32)  # [B, A] other agents touched
-        return team[:, None] - hits
+        return team[:, None] - self.cfg.collision_penalty * hits
 
     def info(self, world: World) -> Dict[str, torch.Tensor]:
         d = self._min_dists(world)

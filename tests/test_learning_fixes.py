@@ -1,0 +1,188 @@
+"""Issue 13's learner defects, one test each (every one fails on the code before the fix):
+time-limit truncation bootstraps, no contact penalty for a standing agent, an s that can take
+any value with a gradient at the ends, the asymmetric state critic, theta' from the greedy
+search, delayed actor updates."""
+import math
+
+import pytest
+import torch
+
+from owc_policy.learning.config import TrainConfig
+from owc_policy.learning.features import EnvSpec
+from owc_policy.learning.learners import OffPolicyLearner
+from owc_policy.learning.policy import Policy, squash
+from owc_policy.learning.replay import ReplayBuffer
+from owc_policy.learning.train import train
+from owc_sim.core import EnvConfig, make_env
+
+SMALL = dict(mlp_hidden=32, fg_hidden=32, conv_filters=8, num_envs=4, batch_size=16,
+             fg_batch_size=16, buffer_size=400, progress=False, max_steps=2)
+
+
+def _learner(**kw):
+    cfg = TrainConfig(**{**SMALL, **kw})
+    env = make_env(EnvConfig(batch_size=cfg.num_envs, max_steps=cfg.max_steps, seed=3))
+    spec = EnvSpec.from_env(env)
+    pol = Policy(cfg, spec)
+    return cfg, env, pol, OffPolicyLearner(cfg, spec, pol, torch.Generator().manual_seed(0))
+
+
+def _fill_episode(env, pol, learner):
+    """One 2-step episode of every env, recorded as train.py does (final row at the end)."""
+    obs, state = env.reset(), env.state()
+    prev = torch.full((env.batch_size, env.n_agents), float("nan"))
+    last_pos = None
+    for _ in range(env.cfg.max_steps):
+        act, info = pol.act(obs, deterministic=False, return_info=True)
+        nobs, r, done, _ = env.step(act)
+        nstate = env.state()
+        learner.record(obs, info, r, prev, done, state)
+        if done.all():
+            _, fin = pol.act(nobs, deterministic=True, return_info=True)
+            learner.record(nobs, fin, torch.zeros_like(r), r, done, nstate, final=True)
+            last_pos = nobs.pos.clone()
+        obs, state, prev = nobs, nstate, r
+    return last_pos
+
+
+def test_time_limit_bootstraps_from_the_true_next_state():
+    cfg, env, pol, learner = _learner()
+    last_pos = _fill_episode(env, pol, learner)
+    _fill_episode(env, pol, learner)  # a second episode: its reset row follows the final one
+    buf = learner.buffer
+    row, e, nrow = buf.sample_index(500)
+    assert not buf.final[row].any(), "a final row is a next state only"
+    is_last = buf.get("done", row, e).bool()
+    assert is_last.any()
+    # the last step's next state is the observation after it, not the next reset
+    first_ep_last = is_last & (row == 1)
+    assert first_ep_last.any()
+    assert torch.allclose(buf.get("pos", nrow, e)[first_ep_last],
+                          last_pos[e[first_ep_last]])
+    # and its target bootstraps: a target critic that says 5 everywhere gives r + gamma 5
+    crit = learner.target.teams[0].critic.mlp.layers[-1]
+    with torch.no_grad():
+        crit.weight.zero_()
+        crit.bias.fill_(5.0)
+    learner.cfg.target_noise = 0.0
+    bt = learner.sample(64)
+    y = learner.td_target(0, bt)
+    assert torch.allclose(y, bt["reward"] + cfg.gamma * 5.0, atol=1e-5)
+
+
+def test_standing_agent_gets_no_contact_penalty():
+    """Paper eq. (1) has no contact term; agent 0 stands still and agent 1 walks into it."""
+    env = make_env(EnvConfig(task="simple_spread"))
+    env.reset()
+    lms = torch.tensor([[0.9, 0.9], [0.9, -0.9], [-0.9, 0.9]])
+    env.reset_world_at(0, agent_pos=[[0.0, 0.0], [0.45, 0.0], [-0.8, -0.8]],
+                       agent_dir=[0.0, 0.0, 0.0], landmark_pos=lms)
+    _, rew, _, _ = env.step(torch.tensor([[[0.0, 0.0], [math.pi, 0.2], [0.0, 0.0]]]))
+    p = env.world.pos[0]
+    team = -torch.cdist(lms, p[:3]).min(-1).values.sum()
+    assert torch.allclose(rew[0], team.expand(3), atol=1e-5)
+
+
+def test_s_reaches_every_value_with_a_gradient_at_the_ends():
+    md = torch.tensor([0.2])
+    u = torch.tensor([[-0.999], [-0.5], [0.0], [0.999]], requires_grad=True)
+    _, s = squash(u, "vc", md, torch.zeros(4))
+    assert torch.allclose(s.detach(), 0.1 * (u.detach()[:, 0] + 1), atol=1e-6)
+    s.sum().backward()
+    # ds/du = S / 2 everywhere in range, ends included (tanh gave ~0 at |pre| > 2.5)
+    assert torch.allclose(u.grad[:, 0], torch.full((4,), 0.1))
+    _, s_out = squash(torch.tensor([[-3.0], [3.0]]), "vc", md, torch.zeros(2))
+    assert s_out.tolist() == pytest.approx([0.0, 0.2])
+
+
+def test_actor_penalty_pulls_outputs_back_into_range():
+    cfg, env, pol, learner = _learner(policy_delay=1, action_penalty=10.0)
+    _fill_episode(env, pol, learner)
+    last = pol.teams[0].actor.layers[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(3.0)  # s far out of range: the clip has no gradient there
+    before = last.bias.item()
+    for _ in range(5):
+        learner.update()
+    assert last.bias.item() < before
+
+
+def test_state_critic_reads_the_true_state():
+    cfg, env, pol, learner = _learner()
+    assert learner.state_critic
+    env.reset()
+    st = env.state()
+    a, e = env.n_agents, env.n_entities
+    assert st.shape == (cfg.num_envs, env.state_dim) == (cfg.num_envs, 2 * e + 2 * a)
+    assert torch.allclose(st[:, :2 * e].reshape(-1, e, 2), env.world.pos)
+    assert torch.allclose(st[:, 2 * e:2 * e + a], torch.cos(env.world.view_dir))
+    critic_in = pol.teams[0].critic.mlp.layers[0].in_features
+    assert critic_in == env.state_dim + 3 * a
+    # the encoder is trained through the actor: its weights move on an actor update
+    _fill_episode(env, pol, learner)
+    w0 = pol.teams[0].encoder.net[0].weight.clone()
+    learner.update()  # n_updates 0: critic and actor
+    assert not torch.equal(w0, pol.teams[0].encoder.net[0].weight)
+
+
+def test_features_critic_is_kept_as_the_papers_option():
+    cfg, env, pol, learner = _learner(critic_input="features")
+    assert not learner.state_critic
+    _fill_episode(env, pol, learner)
+    out = learner.update()
+    assert math.isfinite(out["critic_loss0"])
+
+
+def test_next_theta_is_the_greedy_choice_not_the_explored_one():
+    cfg, env, pol, learner = _learner()
+    _fill_episode(env, pol, learner)
+    buf = learner.buffer
+    buf.data["bins"][:] = 0
+    buf.data["bins_greedy"][:] = 9
+    row, e, nrow = buf.sample_index(8)
+    th = learner._next_theta(pol.teams[0], nrow, e)
+    assert torch.allclose(th, pol.angles[9].expand_as(th))
+
+
+def test_delayed_actor_updates():
+    cfg, env, pol, learner = _learner(policy_delay=2)
+    _fill_episode(env, pol, learner)
+    w = pol.teams[0].actor.layers[0].weight
+    w0 = w.clone()
+    out0 = learner.update()              # update 0: critic + actor
+    w1 = w.clone()
+    out1 = learner.update()              # update 1: critic only
+    assert "actor_loss0" in out0 and "actor_loss0" not in out1
+    assert not torch.equal(w0, w1) and torch.equal(w1, w)
+
+
+def test_replay_never_samples_final_rows():
+    buf = ReplayBuffer(40, 2, torch.Generator().manual_seed(0))
+    env = make_env(EnvConfig(batch_size=2, max_steps=3))
+    obs = env.reset()
+    z = torch.zeros(2, env.n_agents)
+    for k in range(12):
+        buf.add(obs, z, z, z.long(), z, z, torch.zeros(2, dtype=torch.bool), final=k % 4 == 3,
+                bins_greedy=z.long())
+    row, _, _ = buf.sample_index(1000)
+    assert not buf.final[row].any() and set(row.tolist()) == {0, 1, 2, 4, 5, 6, 8, 9, 10}
+
+
+def test_lr_decays_to_the_final_fraction(tmp_path):
+    cfg = TrainConfig(runs_dir=str(tmp_path), **{**SMALL, "max_steps": 20}, steps=160,
+                      learning_starts=40, lr_final_frac=0.25)
+    train(cfg, final_eval_episodes=0)
+    from owc_policy.learning import checkpoint as ckpt
+    blob = ckpt.read(tmp_path / cfg.run_name / "checkpoint")
+    lr = blob["learner"]["critic_opts"][0]["param_groups"][0]["lr"]
+    # the last batched step started at 156 of 160 env steps: lr = 1e-3 (1 + 156/160 (0.25 - 1))
+    assert lr == pytest.approx(1e-3 * (1 - 156 / 160 * 0.75), rel=1e-6)
+    assert lr < 0.5e-3
+
+
+def test_bad_optimisation_settings_are_refused():
+    for kw, flag in [({"gamma": float("nan")}, "--gamma"), ({"batch_size": 0}, "--batch-size"),
+                     ({"steps": -5}, "--steps"), ({"critic_input": "x"}, "critic_input")]:
+        with pytest.raises(ValueError, match=flag):
+            TrainConfig(**kw)
