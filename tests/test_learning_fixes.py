@@ -186,3 +186,18 @@ def test_bad_optimisation_settings_are_refused():
                      ({"steps": -5}, "--steps"), ({"critic_input": "x"}, "critic_input")]:
         with pytest.raises(ValueError, match=flag):
             TrainConfig(**kw)
+
+
+def test_scripted_reference_policy_covers_most_landmarks():
+    """The observation-only scripted row: far above random actions, with consistent metrics
+    (0.2 m >= 0.1 m; reached at any step >= covered at step 20; all covered <= covered)."""
+    from owc_policy.learning.evaluate import env_config, evaluate
+    from owc_policy.learning.scripted import make_scripted
+    cfg = TrainConfig(comm="owc")
+    pol = make_scripted(cfg, make_env(env_config(cfg, 1, 0)))
+    r = evaluate(pol, cfg, 200, 200, seed=7)
+    assert r["success_rate"] > 60.0  # random actions: ~2 %
+    assert r["success_r02"] >= r["success_rate"] and r["reached_any"] >= r["success_rate"]
+    assert r["all_covered"] <= r["success_rate"]
+    with pytest.raises(ValueError, match="simple_spread"):
+        make_scripted(TrainConfig(task="keep_away"), None)

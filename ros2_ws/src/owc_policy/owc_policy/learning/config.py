@@ -148,6 +148,10 @@ class TrainConfig:
     policy_delay: int = 2
     """TD3's delayed actor updates: one actor (and target) update every this many critic
     updates."""
+    amp_bf16: bool = False
+    """Ours: run the conv encoder and the actor of the off-policy update under bf16 autocast
+    (weights, critic, targets, losses and Adam stay float32). ~2x on those passes on a CPU
+    with AMX (benchmarks/update_cost.py); off by default until measured on learning."""
     lr_decay: bool = True
     """Ours: learning rates decay linearly to ``lr_final_frac`` of their start over the run
     (against late oscillation of the final policy, which is what is shipped and scored)."""
@@ -191,6 +195,11 @@ class TrainConfig:
     """Ours: PPO Adam lr. Paper's 1e-3 is for the DDPG family; PPO with 5x256 MLPs is
     unstable there."""
     # ---- logging / checkpoints -------------------------------------------------------
+    eval_every: int = 50_000
+    """Env steps between deterministic evaluations during training (the learning curve:
+    ``eval_success`` in metrics.csv); 0 = none."""
+    eval_episodes: int = 500
+    """Episodes of each evaluation during training (seeded apart from training)."""
     log_every: int = 5_000
     """Env steps between CSV log rows."""
     save_every: int = 10_000

@@ -7,7 +7,10 @@ Figures (good team's view): success rate = mean of info["success"] at the last s
 episode; keep_away: adversary kept off the target) with a 95% interval (normal approximation,
 1.96 standard errors of the per-episode values), mean episode reward (sum over the 20 steps
 of the good agents' mean reward), and arrival rate at steps 10 and 20 (simple_spread:
-covered fraction at that step, as Table II; other tasks: success at that step).
+covered fraction at that step, as Table II; other tasks: success at that step). simple_spread
+adds, since the paper's radius is unstated: ``success_r02`` (covered at 0.2 m, step 20),
+``reached_any`` (landmarks within 0.1 m of an agent at any step) and ``all_covered`` (episodes
+with every landmark covered at step 20), all in percent.
 Last stdout line: one JSON object.
 """
 from __future__ import annotations
@@ -45,6 +48,7 @@ def evaluate(policy: Policy, cfg: TrainConfig, episodes: int = 10_000, batch_siz
     env = make_env(env_config(cfg, bsz, seed, comm))
     good = ~env.is_adversary
     succ, rew, arr10, arr20 = [], [], [], []
+    spread = {"success_r02": [], "reached_any": [], "all_covered": []}
     metric = "covered_fraction" if cfg.task == "simple_spread" else "success"
     done_eps = 0
     bar = tqdm(total=episodes, desc="eval", disable=not progress, unit="ep")
@@ -54,9 +58,14 @@ def evaluate(policy: Policy, cfg: TrainConfig, episodes: int = 10_000, batch_siz
         ret = torch.zeros(bsz)
         a10 = a20 = None
         info = {}
+        reached = None
         for t in range(1, cfg.max_steps + 1):
             obs, r, done, info = env.step(policy.act(obs, deterministic=True))
             ret += r[:, good].mean(-1)
+            if cfg.task == "simple_spread":
+                d = landmark_distances(env)
+                now = d < env.cfg.cover_threshold
+                reached = now if reached is None else reached | now
             if t == 10:
                 a10 = info[metric].float().clone()
             if t == 20:
@@ -66,6 +75,10 @@ def evaluate(policy: Policy, cfg: TrainConfig, episodes: int = 10_000, batch_siz
         rew.append(ret[:n])
         arr10.append((a10 if a10 is not None else info[metric].float())[:n])
         arr20.append((a20 if a20 is not None else info[metric].float())[:n])
+        if cfg.task == "simple_spread":
+            spread["success_r02"].append((d < 0.2).float().mean(-1)[:n])
+            spread["reached_any"].append(reached.float().mean(-1)[:n])
+            spread["all_covered"].append(now.all(-1).float()[:n])
         done_eps += n
         bar.update(n)
     bar.close()
@@ -78,7 +91,14 @@ def evaluate(policy: Policy, cfg: TrainConfig, episodes: int = 10_000, batch_siz
             "mean_reward": float(torch.cat(rew).mean()),
             "arrival_10": 100 * float(torch.cat(arr10).mean()),
             "arrival_20": 100 * float(torch.cat(arr20).mean()),
+            **{k: 100 * float(torch.cat(v).mean()) for k, v in spread.items() if v},
             "wall_s": time.time() - t0}
+
+
+def landmark_distances(env) -> torch.Tensor:
+    """simple_spread: [B, L] m, each landmark's distance to the nearest agent centre."""
+    pos, a = env.world.pos, env.n_agents
+    return torch.cdist(pos[:, a:], pos[:, :a]).min(-1).values
 
 
 @dataclass

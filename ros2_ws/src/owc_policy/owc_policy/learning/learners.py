@@ -196,6 +196,11 @@ class OffPolicyLearner:
         k = self.buffer.get("bins_greedy", nrow, env)[:, team.agents].clamp_min(0)
         return self.policy.angles[k]
 
+    def _amp(self):
+        """bf16 autocast for the encoder and actor passes (TrainConfig.amp_bf16); the critic,
+        the targets and the losses stay float32."""
+        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.cfg.amp_bf16)
+
     def _smooth(self, u: torch.Tensor) -> torch.Tensor:
         """TD3 target policy smoothing: clipped Gaussian noise on the target's outputs."""
         if self.cfg.target_noise <= 0:
@@ -230,10 +235,12 @@ class OffPolicyLearner:
         team, tt = self.policy.teams[ti], self.target.teams[ti]
         sel, md = team.agents, self.policy.max_dist
         rnn2 = self._rnn(ti, bt["nrow"], bt["env"]) if team.lstm is not None else None
-        x2, _ = tt.features(*bt["x2_in"], rnn2)
+        with self._amp():
+            x2 = tt.features(*bt["x2_in"], rnn2)[0].float()
         th_next = self._next_theta(team, bt["nrow"], bt["env"]) if team.method == "vc" \
             else bt["th2"][:, sel]
-        u2 = self._smooth(tt.actor(tt.actor_input(x2[:, sel], th_next)))
+        with self._amp():
+            u2 = self._smooth(tt.actor(tt.actor_input(x2[:, sel], th_next)).float())
         tr2, sd2 = squash(u2, team.method, md[sel], th_next)
         act2 = critic_action(bt["th2"], bt["s2"], md).clone()
         act2[:, sel] = critic_action(tr2, sd2, md[sel])
@@ -249,7 +256,10 @@ class OffPolicyLearner:
             sel = team.agents
             rnn = self._rnn(ti, bt["row"], bt["env"]) if team.lstm is not None else None
             need_x = do_actor or not self.state_critic
-            x = team.features(*bt["x_in"], rnn)[0] if need_x else None  # [N, A, D], grad
+            x = None
+            if need_x:
+                with self._amp():
+                    x = team.features(*bt["x_in"], rnn)[0].float()  # [N, A, D], grad
             y = self.td_target(ti, bt)
             q = self._q(team, self._critic_in(x, bt["ws"], bt["act"], sel))
             lc = ((q - y) ** 2).mean()
@@ -277,7 +287,8 @@ class OffPolicyLearner:
         sel, md = team.agents, self.policy.max_dist
         xa = x if self.state_critic else x.detach()
         th_own = th[:, sel]
-        pre = team.actor(team.actor_input(xa[:, sel], th_own))
+        with self._amp():
+            pre = team.actor(team.actor_input(xa[:, sel], th_own)).float()
         tr, sd = squash(pre, team.method, md[sel], th_own)
         act_pi = act.clone()
         act_pi[:, sel] = critic_action(tr, sd, md[sel])

@@ -32,8 +32,12 @@ from .learners import make_learner
 from .policy import Policy, wrap
 
 
+N_FIXED_COLS = 9  # log_columns' columns before the per-team losses
+
+
 def log_columns(cfg: TrainConfig, n_teams: int) -> List[str]:
-    cols = ["env_steps", "episodes", "wall_s", "steps_per_s", "ep_return", "success", "noise"]
+    cols = ["env_steps", "episodes", "wall_s", "steps_per_s", "ep_return", "success", "noise",
+            "eval_success", "eval_success_r02"]
     for ti in range(n_teams):
         keys = ["policy_loss", "value_loss"] if cfg.algo == "marl_trans" else \
             ["critic_loss", "actor_loss", "q"]
@@ -98,6 +102,7 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
     off_policy = cfg.algo != "marl_trans"
     next_log = (env_steps // cfg.log_every + 1) * cfg.log_every
     next_save = (env_steps // cfg.save_every + 1) * cfg.save_every
+    next_eval = (env_steps // max(cfg.eval_every, 1) + 1) * cfg.eval_every
     bar = tqdm(total=cfg.steps, initial=env_steps, disable=not cfg.progress, unit="step",
                desc=cfg.run_name, mininterval=2.0)
     state = env.state()
@@ -158,7 +163,15 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
                    "steps_per_s": round(env_steps / max(wall, 1e-6), 1),
                    "ep_return": _mean(recent_ret[-10:]), "success": _mean(recent_succ[-10:]),
                    "noise": round(policy.noise_std, 4)}
-            for c in cols[7:]:
+            if cfg.eval_every and env_steps >= next_eval:
+                next_eval += cfg.eval_every
+                rnn = policy.rnn  # evaluate resets it; training may be mid-episode
+                ev = evaluate(policy, cfg, cfg.eval_episodes, batch_size=cfg.eval_episodes,
+                              seed=20_000 + cfg.seed)
+                policy.rnn = rnn
+                row["eval_success"] = round(ev["success_rate"], 3)
+                row["eval_success_r02"] = round(ev.get("success_r02", float("nan")), 3)
+            for c in cols[N_FIXED_COLS:]:
                 row[c] = _mean(losses.get(c, []))
             writer.writerow(row)
             fh.flush()
