@@ -15,7 +15,6 @@ Last stdout line: one JSON object.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time

@@ -1,0 +1,270 @@
+"""The grid's outputs: results/table1.md, results/grid.csv, results/fig6.png and
+results/learning_curves.png, from the finished cells under runs/grid (each cell: eval.json of
+its final checkpoint, metrics.csv of its training with the evaluation curve).
+
+Used by benchmarks/paper_grid.py (``--report`` rebuilds them alone). Reference rows need no
+training: uniform random actions and the scripted observation-only policy
+(owc_policy.learning.scripted), evaluated with the same evaluator and episodes.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import sys
+from pathlib import Path
+from typing import Dict, List, Optional
+
+REPO = Path(__file__).resolve().parents[1]
+ALGOS = ["maddpg", "ddpg", "rmaddpg", "marl_trans"]
+COMMS = ["full", "owc", "none"]
+# Table I of the paper (success rate %, +- as printed), simple_spread, N = 3.
+PAPER_T1 = {
+    "maddpg": [(90, .79), (85, .86), (87, .75), (72, 1.1), (81, .92), (67, 1.1)],
+    "ddpg": [(67, 1.2), (34, 1.2), (68, 1.2), (35, 1.1), (46, 1.1), (40, 1.1)],
+    "rmaddpg": [(88, .91), (76, .81), (89, .81), (52, 1.2), (81, .99), (49, 1.2)],
+    "marl_trans": [(72, 8.6), (53, 3.8), (71, 7.5), (26, 3.5), (58, 7.1), (37, 6.2)],
+}
+NAMES = {"maddpg": "MADDPG", "ddpg": "DDPG", "rmaddpg": "R-MADDPG", "marl_trans": "MARL-TRANS"}
+EXTRA = [("success_r02", "0.2 m"), ("reached_any", "reached any step"),
+         ("all_covered", "all covered")]
+
+
+def is_main(c: Dict) -> bool:
+    """The cells the issue's claims are about: MADDPG on simple_spread."""
+    return c["task"] == "simple_spread" and c["algo"] == "maddpg"
+
+
+def curve(run_dir: Path) -> List[tuple]:
+    """[(env_steps, eval_success %)] of a run's metrics.csv (rows with an evaluation)."""
+    f = run_dir / "metrics.csv"
+    if not f.exists():
+        return []
+    with open(f) as fh:
+        return [(int(r["env_steps"]), float(r["eval_success"])) for r in csv.DictReader(fh)
+                if r.get("eval_success") not in (None, "", "nan")]
+
+
+def steps_to(points: List[tuple], level: float) -> Optional[int]:
+    """First env steps whose evaluation reached ``level`` % (None if never)."""
+    return next((s for s, v in points if v >= level), None)
+
+
+def last_band(points: List[tuple], frac: float = 0.2) -> Optional[float]:
+    """Half the range (points) of the evaluations in the last ``frac`` of training."""
+    if not points:
+        return None
+    end = points[-1][0]
+    tail = [v for s, v in points if s >= (1 - frac) * end]
+    return (max(tail) - min(tail)) / 2 if tail else None
+
+
+def _mean_ci(values: List[float], ci_one: float):
+    mean = sum(values) / len(values)
+    if len(values) < 2:
+        return mean, ci_one
+    sd = (sum((x - mean) ** 2 for x in values) / (len(values) - 1)) ** 0.5
+    return mean, 1.96 * sd / len(values) ** 0.5  # between-seed 95% interval
+
+
+def aggregate(rows: List[Dict]) -> Dict:
+    """(task, algo, comm, method, adv_method) -> means over seeds."""
+    groups: Dict = {}
+    for r in rows:
+        key = (r["task"], r["algo"], r["comm"], r["method"], r["adv_method"])
+        groups.setdefault(key, []).append(r)
+    out = {}
+    for k, rs in groups.items():
+        mean, ci = _mean_ci([r["success_rate"] for r in rs], rs[0]["ci95"])
+        a = {"mean": mean, "ci": ci, "n": len(rs), "rows": rs}
+        for key, _ in EXTRA:
+            vals = [r[key] for r in rs if key in r]
+            a[key] = sum(vals) / len(vals) if vals else float("nan")
+        out[k] = a
+    return out
+
+
+def reference_rows(episodes: int, seed: int = 12345) -> Dict[str, Dict[str, dict]]:
+    """{'random' | 'scripted': {comm: evaluate() result}} on simple_spread."""
+    for pkg in ("owc_sim", "owc_policy"):
+        sys.path.insert(0, str(REPO / "ros2_ws" / "src" / pkg))
+    import torch
+    from owc_policy.learning.config import TrainConfig
+    from owc_policy.learning.evaluate import env_config, evaluate
+    from owc_policy.learning.scripted import make_scripted
+    from owc_sim.core import make_env
+    torch.set_num_threads(1)
+    out: Dict[str, Dict[str, dict]] = {"random": {}, "scripted": {}}
+    for comm in COMMS:
+        cfg = TrainConfig(comm=comm)
+        env = make_env(env_config(cfg, 1, seed))
+        out["scripted"][comm] = evaluate(make_scripted(cfg, env), cfg, episodes, seed=seed)
+        if comm == "owc":
+            out["random"][comm] = evaluate(RandomActions(env.max_distance, seed), cfg, episodes,
+                                           seed=seed)
+    return out
+
+
+class RandomActions:
+    """Uniform random actions (theta in [-pi, pi), s in [0, S]) through evaluate()."""
+
+    def __init__(self, max_distance, seed: int) -> None:
+        import torch
+        self.md = max_distance
+        self.gen = torch.Generator().manual_seed(seed)
+
+    def eval(self):
+        return self
+
+    def reset(self, env_mask=None) -> None:
+        pass
+
+    def act(self, obs, **_):
+        import torch
+        b, a = obs.pos.shape[:2]
+        th = torch.rand(b, a, generator=self.gen) * 2 * math.pi - math.pi
+        return torch.stack([th, torch.rand(b, a, generator=self.gen) * self.md], -1)
+
+
+def _fmt(a: Optional[Dict]) -> str:
+    return f"{a['mean']:.1f} +- {a['ci']:.1f}" if a else "not run"
+
+
+def main_table(agg: Dict, refs: Dict, runs: Path) -> List[str]:
+    """The MADDPG simple_spread rows with every metric, the curves' figures, the references."""
+    lines = ["| comm | method | seeds | steps | success 0.1 m % | 0.2 m % | reached any step % | "
+             "all covered % | steps to 80 % | steps to 85 % | last-20 % band +- | train min |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for comm in COMMS:
+        for method in ("vc", "base"):
+            a = agg.get(("simple_spread", "maddpg", comm, method, None))
+            if not a:
+                lines.append(f"| {comm} | {method} | - | - | not run | | | | | | | |")
+                continue
+            pts = [curve(runs / r["name"]) for r in a["rows"]]
+            s80 = [steps_to(p, 80) for p in pts]
+            s85 = [steps_to(p, 85) for p in pts]
+            band = [last_band(p) for p in pts]
+            fmt_s = lambda xs: "/".join("never" if x is None else f"{x / 1e3:.0f}K" for x in xs)
+            mins = "/".join(f"{r.get('train_wall_s', float('nan')) / 60:.0f}" for r in a["rows"])
+            lines.append(
+                f"| {comm} | {method} | {a['n']} | {a['rows'][0]['steps']} | {_fmt(a)} | "
+                + " | ".join(f"{a[k]:.1f}" for k, _ in EXTRA)
+                + f" | {fmt_s(s80)} | {fmt_s(s85)} | "
+                + "/".join("-" if b is None else f"{b:.1f}" for b in band) + f" | {mins} |")
+    for name, comms in (("scripted", COMMS), ("random", ["owc"])):
+        for comm in comms:  # random actions ignore what is heard: one row
+            r = refs[name][comm]
+            label = comm if name == "scripted" else "any"
+            lines.append(f"| {label} | {name} (reference) | - | 0 | {r['success_rate']:.1f} +- "
+                         f"{r['ci95']:.1f} | " + " | ".join(f"{r[k]:.1f}" for k, _ in EXTRA)
+                         + " | - | - | - | 0 |")
+    return lines
+
+
+def write_csv(rows: List[Dict], path: Path) -> None:
+    keys = ["task", "algo", "comm", "method", "adv_method", "seed", "steps", "episodes",
+            "success_rate", "ci95", "success_r02", "reached_any", "all_covered", "mean_reward",
+            "arrival_10", "arrival_20", "train_wall_s", "name"]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
+        w.writeheader()
+        for r in sorted(rows, key=lambda r: r["name"]):
+            w.writerow(r)
+
+
+def write_outputs(rows: List[Dict], args, command: str) -> None:
+    res_dir, runs = REPO / "results", REPO / "runs" / "grid"
+    res_dir.mkdir(exist_ok=True)
+    write_csv(rows, res_dir / "grid.csv")
+    agg = aggregate(rows)
+    ref_eps = getattr(args, "ref_episodes", 10_000)
+    refs = reference_rows(ref_eps)
+    lines = ["# Table I: success rate (%) on simple_spread, N = 3", "",
+             f"Made by `{command}`.", "",
+             "Success = fraction of landmarks with an agent centre within 0.1 m at step 20 "
+             "(MPE's occupied test; the paper's radius is unstated, so 0.2 m, 'reached at any "
+             "step' and 'all covered' are beside it). Ours +- = 95% interval (one seed: over "
+             "episodes; several seeds: between seeds); paper +- as printed. The final "
+             "checkpoint of every run is scored (no picking of the best evaluation).", "",
+             "## MADDPG (the issue's claims)", ""]
+    lines += main_table(agg, refs, runs)
+    lines += ["", f"References: {ref_eps} episodes each, no training. 'steps to 80 / 85 %': "
+              "first evaluation (500 episodes, every 100K env steps) at that level; 'last-20 % "
+              "band': half the range of the evaluations in the last 20 % of training.", "",
+              "## All algorithms, ours / paper", "",
+              "| Algorithm | Full vc | Full base | OWC vc | OWC base | w/o vc | w/o base |",
+              "|---|---|---|---|---|---|---|"]
+    for algo in ALGOS:
+        cellsv = []
+        for i, (comm, method) in enumerate([(c, m) for c in COMMS for m in ("vc", "base")]):
+            p = PAPER_T1[algo][i]
+            cellsv.append(f"{_fmt(agg.get(('simple_spread', algo, comm, method, None)))} / "
+                          f"{p[0]} +- {p[1]}")
+        lines.append(f"| {NAMES[algo]} | " + " | ".join(cellsv) + " |")
+    lines += ["", "## Fig. 6 cells (MADDPG)", "", "| task | case | full | owc | none |",
+              "|---|---|---|---|---|"]
+    for task in ("simple_spread", "predator_prey", "keep_away"):
+        cases = [("vc", None, "vc"), ("base", None, "base")] if task == "simple_spread" else \
+            [("vc", "vc", "both vc"), ("base", "vc", "adv vc (good base)")]
+        for method, adv, label in cases:
+            vals = [_fmt(agg.get((task, "maddpg", comm, method, adv))) for comm in COMMS]
+            lines.append(f"| {task} | {label} | " + " | ".join(vals) + " |")
+    (res_dir / "table1.md").write_text("\n".join(lines) + "\n")
+    plot_fig6(agg, res_dir / "fig6.png")
+    plot_curves(agg, runs, res_dir / "learning_curves.png")
+
+
+def plot_curves(agg: Dict, runs: Path, path: Path) -> None:
+    """Evaluation success (0.1 m at step 20) vs env steps, every MADDPG simple_spread run."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for comm in COMMS:
+        for method, ls in (("vc", "-"), ("base", "--")):
+            a = agg.get(("simple_spread", "maddpg", comm, method, None))
+            for r in (a["rows"] if a else []):
+                pts = curve(runs / r["name"])
+                if pts:
+                    ax.plot([s / 1e6 for s, _ in pts], [v for _, v in pts], ls=ls, marker=".",
+                            label=f"{comm} {method} s{r['seed']}")
+    ax.axhline(85, color="grey", lw=0.8, ls=":")
+    ax.set_xlabel("env steps (M)")
+    ax.set_ylabel("landmarks covered at step 20 (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, ncol=2)
+    ax.set_title("MADDPG simple_spread: 500-episode evaluations during training", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def plot_fig6(agg: Dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    specs = [("simple_spread", [("vc", None, "vc (ours)", "-"), ("base", None, "base", "--")],
+              "landmarks covered (%)"),
+             ("predator_prey", [("vc", "vc", "both vc", "-"), ("base", "vc", "adv only vc", "--")],
+              "adversary captured (%)"),
+             ("keep_away", [("vc", "vc", "both vc", "-"), ("base", "vc", "adv only vc", "--")],
+              "landmark defended (%)")]
+    for ax, (task, cases, ylabel) in zip(axes, specs):
+        for method, adv, label, ls in cases:
+            got = [agg.get((task, "maddpg", comm, method, adv)) for comm in COMMS]
+            ax.errorbar(range(3), [a["mean"] if a else float("nan") for a in got],
+                        yerr=[a["ci"] if a else 0.0 for a in got], ls=ls, marker="o",
+                        capsize=3, label=label)
+        ax.set_xticks(range(3), ["Full comm.", "OWC", "w/o comm."])
+        ax.set_title(task)
+        ax.set_ylabel(ylabel)
+        ax.set_ylim(0, 100)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    steps = sorted({r["steps"] for a in agg.values() for r in a["rows"]})
+    fig.suptitle(f"MADDPG; env steps per run: {steps}; 95% intervals; missing = not run",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
