@@ -1,13 +1,17 @@
-"""Training and evaluation speed of owc_policy.learning on this machine (CPU, 1 torch thread).
+"""One full MADDPG + vc OWC training run on this machine (CPU, 1 torch thread): wall time,
+env steps, final success, and the env steps its evaluations needed to reach 80 and 85 %.
 
-    .venv/bin/python benchmarks/train_speed.py                 # the full figures (~15 min)
-    .venv/bin/python benchmarks/train_speed.py --steps 20000   # quicker, extrapolated
+    .venv/bin/python benchmarks/train_speed.py                   # the full run (~50 min)
+    .venv/bin/python benchmarks/train_speed.py --steps 100000    # a shorter run, same figures
+    .venv/bin/python benchmarks/train_speed.py --run runs/grid/simple_spread_maddpg_owc_vc_s0
+                                  # the figures of a finished run (no training)
 
-Measures (simple_spread, N = 3, OWC, MADDPG + vc, paper-size networks, 64-pixel scans):
-1. wall time of one MADDPG update at batch 256 (our default) and 1024 (the MPE default),
-2. wall time of a ``--steps`` training run (default 200K env steps; targets: <= 15 min),
-3. wall time of a ``--episodes`` evaluation (default 10K episodes; target: <= 60 s) of the
-   trained policy, and its success rate.
+Measures (simple_spread, N = 3, OWC, MADDPG + vc, paper-size networks, 64-pixel scans, the
+TrainConfig defaults = the issue-13 recipe):
+1. the wall time of one update and of one acting step (benchmarks/update_cost.py has parts),
+2. the training run: wall time, env steps, its 500-episode evaluations every 100K steps
+   (metrics.csv), the first env steps at 80 % and 85 % (targets: <= 3,600 s, >= 85 %),
+3. the final checkpoint's ``--episodes`` evaluation (default 10K episodes) and its wall time.
 Last stdout line: one JSON object of the figures.
 """
 from __future__ import annotations
@@ -22,76 +26,81 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 for pkg in ("owc_sim", "owc_policy"):
     sys.path.insert(0, str(REPO / "ros2_ws" / "src" / pkg))
+sys.path.insert(0, str(REPO / "benchmarks"))
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import torch  # noqa: E402
 
+from grid_report import curve, last_band, steps_to  # noqa: E402
 from owc_policy.learning.config import TrainConfig  # noqa: E402
 from owc_policy.learning.evaluate import evaluate  # noqa: E402
 from owc_policy.learning.train import train  # noqa: E402
+from update_cost import filled_learner  # noqa: E402
+
+RECIPE_STEPS = 1_800_000  # the issue-13 runs (results/table1.md)
 
 
-def update_cost(batch: int, repeats: int = 5) -> float:
-    """Seconds per MADDPG+vc update at this batch size (buffer of random-policy data)."""
-    from owc_sim.core import make_env
-    from owc_policy.learning.evaluate import env_config
-    from owc_policy.learning.features import EnvSpec
-    from owc_policy.learning.learners import make_learner
-    from owc_policy.learning.policy import Policy
-    cfg = TrainConfig(batch_size=batch, fg_batch_size=256, num_envs=64)
-    env = make_env(env_config(cfg, cfg.num_envs, 0))
-    spec = EnvSpec.from_env(env)
-    pol = Policy(cfg, spec)
-    lrn = make_learner(cfg, spec, pol)
-    obs = env.reset()
-    prev = torch.full((64, 3), float("nan"))
-    for _ in range(20):
-        a, info = pol.act(obs, deterministic=False, vc_random_prob=1.0, return_info=True)
-        nxt, r, d, _ = env.step(a)
-        lrn.record(obs, info, r, prev, d)
-        obs, prev = nxt, r
-    lrn.update()
-    t = time.time()
-    for _ in range(repeats):
-        lrn.update()
-    return (time.time() - t) / repeats
+def step_costs(repeats: int = 10) -> dict:
+    """Median seconds of one update (batch 256) and one acting step (64 envs)."""
+    cfg = TrainConfig(progress=False)
+    env, pol, lrn, obs = filled_learner(cfg)
+    out = {}
+    for name, fn in (("update_s", lrn.update),
+                     ("act_s", lambda: pol.act(obs, deterministic=False, return_info=True))):
+        fn()
+        ts = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t)
+        out[name] = round(sorted(ts)[len(ts) // 2], 4)
+    return out
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--steps", type=int, default=200_000)
+    p.add_argument("--steps", type=int, default=RECIPE_STEPS)
     p.add_argument("--episodes", type=int, default=10_000)
     p.add_argument("--runs-dir", default=str(REPO / "runs"))
     p.add_argument("--name", default="bench_train_speed")
+    p.add_argument("--run", default=None,
+                   help="report this finished run directory instead of training one")
     args = p.parse_args()
     torch.set_num_threads(1)
-    u256, u1024 = update_cost(256), update_cost(1024, 2)
-    print(f"update: batch 256 {u256:.3f} s, batch 1024 {u1024:.3f} s", flush=True)
-    cfg = TrainConfig(task="simple_spread", algo="maddpg", comm="owc", method="vc",
-                      steps=args.steps, seed=0, name=args.name, runs_dir=args.runs_dir,
-                      progress=False)
-    t0 = time.time()
-    summary = train(cfg, final_eval_episodes=0)
-    train_s = time.time() - t0
-    print(f"train: {summary['env_steps']} env steps in {train_s:.1f} s", flush=True)
+    print(f"machine: {os.cpu_count()} cores, torch {torch.__version__}, 1 thread, "
+          f"load {os.getloadavg()[0]:.2f}", flush=True)
+    costs = step_costs()
+    print(f"update {costs['update_s'] * 1e3:.1f} ms, act {costs['act_s'] * 1e3:.1f} ms",
+          flush=True)
+    if args.run:
+        run_dir = Path(args.run)
+        summary = json.loads((run_dir / "summary.json").read_text())
+        cfg = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
+    else:
+        cfg = TrainConfig(comm="owc", method="vc", steps=args.steps, seed=0, name=args.name,
+                          runs_dir=args.runs_dir, progress=False)
+        summary = train(cfg, final_eval_episodes=0)
+        run_dir = Path(args.runs_dir) / args.name
+    print(f"train: {summary['env_steps']} env steps in {summary['train_wall_s']:.0f} s",
+          flush=True)
     from owc_policy.learning.checkpoint import load_policy
-    pol = load_policy(Path(args.runs_dir) / args.name / "checkpoint")
+    pol = load_policy(run_dir / "checkpoint")
     t0 = time.time()
     res = evaluate(pol, cfg, episodes=args.episodes, batch_size=2000, seed=12345)
     eval_s = time.time() - t0
-    print(f"eval: {args.episodes} episodes in {eval_s:.1f} s, success {res['success_rate']:.1f}%",
-          flush=True)
-    # extrapolation of a shorter run: the warm-up (no updates) is counted at the update rate,
-    # so the 200K figure is an upper bound
-    warm = min(cfg.learning_starts, summary["env_steps"] - 1)
-    scale = (200_000 - warm) / (summary["env_steps"] - warm)
-    out = {"update_s_batch256": round(u256, 4), "update_s_batch1024": round(u1024, 4),
-           "train_env_steps": summary["env_steps"], "train_wall_s": round(train_s, 1),
-           "train_wall_s_per_200k": round(train_s * scale, 1),
-           "train_200k_within_15min": train_s * scale <= 900.0,
-           "eval_episodes": args.episodes, "eval_wall_s": round(eval_s, 1),
-           "eval_10k_within_60s": eval_s * 10_000 / args.episodes <= 60.0,
+    pts = curve(run_dir)
+    print(f"eval: {args.episodes} episodes in {eval_s:.1f} s, success {res['success_rate']:.1f}%"
+          f" (0.2 m {res['success_r02']:.1f}%)", flush=True)
+    out = {**costs, "run": str(run_dir), "train_env_steps": summary["env_steps"],
+           "train_wall_s": round(summary["train_wall_s"], 1),
+           "train_within_3600s": summary["train_wall_s"] <= 3600.0,
            "success_rate": round(res["success_rate"], 2), "ci95": round(res["ci95"], 2),
+           "success_r02": round(res["success_r02"], 2),
+           "success_at_least_85": res["success_rate"] >= 85.0,
+           "env_steps_to_80": steps_to(pts, 80), "env_steps_to_85": steps_to(pts, 85),
+           "last20_band": last_band(pts),
+           "eval_episodes": args.episodes, "eval_wall_s": round(eval_s, 1),
            "torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
            "load_avg_1min_at_end": round(os.getloadavg()[0], 2)}
     print(json.dumps(out, sort_keys=True))

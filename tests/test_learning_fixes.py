@@ -201,3 +201,27 @@ def test_scripted_reference_policy_covers_most_landmarks():
     assert r["all_covered"] <= r["success_rate"]
     with pytest.raises(ValueError, match="simple_spread"):
         make_scripted(TrainConfig(task="keep_away"), None)
+
+
+def test_training_logs_tensorboard_scalars(tmp_path):
+    """metrics.csv rows are also TensorBoard scalars (event file read back, CRCs checked),
+    with the evaluation curve when eval_every is set."""
+    import csv
+    from owc_policy.learning.tb import read_scalars
+    cfg = TrainConfig(runs_dir=str(tmp_path), **{**SMALL, "max_steps": 20}, steps=160,
+                      learning_starts=40, log_every=40, eval_every=80, eval_episodes=8)
+    train(cfg, final_eval_episodes=0)
+    run = tmp_path / cfg.run_name
+    rows = list(csv.DictReader(open(run / "metrics.csv")))
+    events = list((run / "tb").glob("events.out.tfevents.*"))
+    assert len(events) == 1
+    sc = read_scalars(events[0])
+    finite = [int(r["env_steps"]) for r in rows if r["ep_return"] != "nan"]  # NaN: not logged
+    assert [s for s, _ in sc["ep_return"]] == finite and len(finite) >= 2
+    assert sc["ep_return"][-1][1] == pytest.approx(float(rows[-1]["ep_return"]), rel=1e-6)
+    assert [s for s, _ in sc["eval_success"]] == [80, 160]
+    data = bytearray(events[0].read_bytes())
+    data[30] ^= 0xFF
+    events[0].write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="CRC"):
+        read_scalars(events[0])

@@ -3,7 +3,8 @@
     python -m owc_policy.learning.train --task simple_spread --algo maddpg --comm owc \
         --method vc --steps 200000 --seed 0            # console script: owc-train
 
-Writes runs/<name>/: metrics.csv (one row every ``log_every`` env steps), checkpoint/
+Writes runs/<name>/: metrics.csv (one row every ``log_every`` env steps; the same figures as
+TensorBoard scalars in tb/, ``tensorboard --logdir runs``), checkpoint/
 (weights + full config JSON + format version + learner state, every ``save_every`` steps and
 at the end), summary.json (final figures of a 1000-episode evaluation unless
 ``--final-eval-episodes 0``). ``--resume`` continues runs/<name>/checkpoint (weights,
@@ -30,6 +31,7 @@ from .evaluate import env_config, evaluate
 from .features import EnvSpec
 from .learners import make_learner
 from .policy import Policy, wrap
+from .tb import ScalarWriter
 
 
 N_FIXED_COLS = 9  # log_columns' columns before the per-team losses
@@ -84,6 +86,7 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
     writer = csv.DictWriter(fh, fieldnames=cols)
     if new_file:
         writer.writeheader()
+    tb = ScalarWriter(run_dir / "tb")  # the same rows as TensorBoard scalars
     (run_dir / "config.json").write_text(json.dumps(json.loads(cfg.to_json()), indent=2))
 
     def progress() -> dict:
@@ -175,6 +178,7 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
                 row[c] = _mean(losses.get(c, []))
             writer.writerow(row)
             fh.flush()
+            tb.add_scalars(env_steps, {k: v for k, v in row.items() if k != "env_steps"})
             losses = {}
             bar.set_postfix(ret=row["ep_return"], succ=row["success"])
         if env_steps >= next_save and env_steps < cfg.steps:
@@ -182,6 +186,7 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
             ckpt.save(run_dir / "checkpoint", cfg, spec, policy, learner, progress())
     bar.close()
     fh.close()
+    tb.close()
     wall = wall0 + time.time() - t0
     ckpt.save(run_dir / "checkpoint", cfg, spec, policy, learner, progress())
     summary = {"run": cfg.run_name, "env_steps": env_steps, "episodes": episodes,
