@@ -225,3 +225,25 @@ def test_training_logs_tensorboard_scalars(tmp_path):
     events[0].write_bytes(bytes(data))
     with pytest.raises(ValueError, match="CRC"):
         read_scalars(events[0])
+
+
+def test_n_step_returns_stop_at_the_episode_end():
+    """Rows: episode of 3 steps (rewards 1, 2, 4), its final row, then a new episode (8, 16)."""
+    buf = ReplayBuffer(40, 1, torch.Generator().manual_seed(0))
+    env = make_env(EnvConfig(batch_size=1, max_steps=3))
+    obs = env.reset()
+    z = torch.zeros(1, env.n_agents)
+    for rew, final in [(1, False), (2, False), (4, False), (0, True), (8, False), (16, False)]:
+        buf.add(obs, z, z, z.long(), z + rew, z, torch.zeros(1, dtype=torch.bool), final=final,
+                bins_greedy=z.long())
+    row = torch.tensor([0, 1, 2, 4])
+    g, k, nxt = buf.n_step(row, torch.zeros(4, dtype=torch.long), 3, 0.5)
+    # row 0: 1 + .5*2 + .25*4 -> row 3 (final); row 1: 2 + .5*4 -> row 3; row 2: 4 -> row 3;
+    # row 4: 8 only (row 5 is the newest row: its next row is not written yet)
+    assert g[:, 0].tolist() == [3.0, 4.0, 4.0, 8.0]
+    assert k.tolist() == [3, 2, 1, 1] and nxt.tolist() == [3, 3, 3, 5]
+    cfg, e2, pol, learner = _learner(n_step=3)
+    _fill_episode(e2, pol, learner)
+    bt = learner.sample(32)
+    k_used = (bt["disc"].log() / math.log(cfg.gamma)).round()  # disc = gamma^k
+    assert set(k_used.tolist()) == {1.0, 2.0}  # 2-step episodes: 2 from the first, 1 from the last

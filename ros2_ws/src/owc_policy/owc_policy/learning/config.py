@@ -152,6 +152,10 @@ class TrainConfig:
     """Ours: run the conv encoder and the actor of the off-policy update under bf16 autocast
     (weights, critic, targets, losses and Adam stay float32). ~2x on those passes on a CPU
     with AMX (benchmarks/update_cost.py); off by default until measured on learning."""
+    n_step: int = 1
+    """Critic targets from n-step returns (G + gamma^k Q', k <= n, cut at the episode's end;
+    replay.py ``n_step``): reward reaches the value n times faster, at the price of a bias
+    from the exploring behaviour policy (Rainbow, D4PG use 3-5). 1 = one-step TD."""
     lr_decay: bool = True
     """Ours: learning rates decay linearly to ``lr_final_frac`` of their start over the run
     (against late oscillation of the final policy, which is what is shipped and scored)."""
@@ -215,7 +219,7 @@ class TrainConfig:
             if getattr(self, name) not in allowed:
                 raise ValueError(f"TrainConfig.{name}={getattr(self, name)!r}: allowed {allowed}")
         for name in ("steps", "num_envs", "batch_size", "update_every", "policy_delay",
-                     "buffer_size"):
+                     "buffer_size", "n_step"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be an integer >= 1")

@@ -212,13 +212,19 @@ class OffPolicyLearner:
         """A batch of n transitions with everything the update reads."""
         buf = self.buffer
         row, env, nrow = buf.sample_index(n)
+        disc = torch.full((n,), self.cfg.gamma)
+        ret = None
+        if self.cfg.n_step > 1:
+            ret, k, nrow = buf.n_step(row, env, self.cfg.n_step, self.cfg.gamma)
+            disc = self.cfg.gamma ** k.float()
         a = self.spec.n_agents
         bt = {"row": row, "env": env, "nrow": nrow,
               "x_in": obs_vectors(buf.obs(row, env), None, a),
               "x2_in": obs_vectors(buf.obs(nrow, env), None, a),
               "th": buf.get("theta_rel", row, env), "s": buf.get("s", row, env),
               "th2": buf.get("theta_rel", nrow, env), "s2": buf.get("s", nrow, env),
-              "reward": buf.get("reward", row, env), "ws": None, "ws2": None}
+              "reward": buf.get("reward", row, env) if ret is None else ret,
+              "disc": disc, "ws": None, "ws2": None}
         bt["act"] = critic_action(bt["th"], bt["s"], self.policy.max_dist)
         if self.state_critic:
             bt["ws"], bt["ws2"] = buf.get("state", row, env), buf.get("state", nrow, env)
@@ -229,7 +235,7 @@ class OffPolicyLearner:
 
     @torch.no_grad()
     def td_target(self, ti: int, bt: dict) -> torch.Tensor:
-        """y [N, n] = r + gamma Q'(s', a'). No transition of these tasks is terminal: every
+        """y [N, n] = r + gamma Q'(s', a') (n-step: G + gamma^k Q'(s_k, a_k)). No transition of these tasks is terminal: every
         episode ends by its time limit and its last step bootstraps from the true next
         observation (replay.py's final rows), so nothing is masked here."""
         team, tt = self.policy.teams[ti], self.target.teams[ti]
@@ -245,7 +251,7 @@ class OffPolicyLearner:
         act2 = critic_action(bt["th2"], bt["s2"], md).clone()
         act2[:, sel] = critic_action(tr2, sd2, md[sel])
         q2 = self._q(tt, self._critic_in(x2, bt["ws2"], act2, sel))
-        return bt["reward"][:, sel] + self.cfg.gamma * q2
+        return bt["reward"][:, sel] + bt["disc"][:, None] * q2
 
     def update(self) -> Dict[str, float]:
         cfg = self.cfg

@@ -72,6 +72,27 @@ class ReplayBuffer:
         env = torch.randint(0, self.num_envs, (n,), generator=self.gen)
         return row, env, (row + 1) % self.rows
 
+    def n_step(self, row: torch.Tensor, env: torch.Tensor, n: int, gamma: float):
+        """n-step return of sampled transitions: (G [N, A], k [N] steps used, row k steps on).
+
+        G = sum_{j<k} gamma^j r_{row+j}; k = n, or fewer where the episode ends first (the
+        next row is its final row) or the replay has no complete transition further on. The
+        caller bootstraps with gamma^k Q(row + k)."""
+        reward = self.data["reward"]
+        oldest = (self.ptr - self.size) % self.rows
+        g = reward[row, env].float().clone()
+        k = torch.ones_like(row)
+        alive = torch.ones_like(row, dtype=torch.bool)
+        disc = gamma
+        for j in range(1, n):
+            nxt = (row + j) % self.rows
+            complete = (nxt - oldest) % self.rows < self.size - 1  # its next row is written
+            alive = alive & complete & ~self.final[nxt]
+            g = g + (alive.float() * disc)[:, None] * reward[nxt, env].float()
+            k = k + alive.long()
+            disc *= gamma
+        return g, k, (row + k) % self.rows
+
     def get(self, name: str, row: torch.Tensor, env: torch.Tensor) -> torch.Tensor:
         v = self.data[name][row, env]
         if name == "scans":
