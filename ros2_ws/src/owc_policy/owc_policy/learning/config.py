@@ -6,7 +6,7 @@ from the paper (Sec. IV-A) are marked *paper*; the others are our choices, each 
 
 "Steps" everywhere means **environment transitions summed over the batch of environments**:
 one batched ``env.step`` on B environments counts B steps (agents are not multiplied in). A
-200K-step run with ``num_envs=16`` is therefore 12,500 batched steps = 10,000 episodes of 20
+200K-step run with ``num_envs=64`` is therefore 3,125 batched steps = 10,000 episodes of 20
 steps.
 """
 from __future__ import annotations
@@ -59,12 +59,11 @@ class TrainConfig:
     """Episode length; *paper*: 20 steps per episode."""
     history: int = 3
     """T, stacked past steps; *paper* T = 3."""
-    num_envs: int = 16
-    """B, environments stepped together. Ours: 16 makes 200K steps 12,500 batched steps with
-    one update each. We tried 64 envs with one batch-256 update per batched step (4x fewer,
-    larger updates, ~2x faster per env step): at equal wall time it learned clearly less
-    (simple_spread OWC+vc: return -38.9 vs -34.1 after ~150 s), because the number of
-    gradient steps, not the samples, limits learning from pixels here."""
+    num_envs: int = 64
+    """B, environments stepped together. Ours: with one batch-256 update per 64 env steps
+    (``update_every`` 1), 64 envs act once per update instead of 4 times (16 envs,
+    ``update_every`` 4): 650 vs 590 env steps/s on one core here, same replay ratio (each
+    transition sampled ~4 times)."""
     # ---- networks (paper sizes) ---------------------------------------------------------
     conv_layers: int = 4
     """*paper*: four 1D conv layers."""
@@ -97,7 +96,8 @@ class TrainConfig:
     lr_actor: float = 1e-3
     """*paper*: Adam lr of the actor."""
     lr_critic: float = 1e-3
-    """*paper*: Adam lr of the critic (and the shared conv encoder, trained by the critic)."""
+    """*paper*: Adam lr of the critic (and of the conv encoder with ``critic_input`` features;
+    with the state critic the encoder is trained by the actor, at ``lr_actor``)."""
     lr_fg: float = 5e-4
     """*paper*: Adam lr of f and g."""
     gamma: float = 0.9
@@ -105,15 +105,15 @@ class TrainConfig:
     S = 0.2 m per step within the 20-step episode. With the MPE value 0.95 and tau 0.01 the
     critic had not even converged after 50K steps of our budget."""
     tau: float = 0.02
-    """Ours (paper silent): Polyak rate of target networks (MPE uses 0.01 with far more
-    updates; 0.02 propagates values twice as fast over our ~12K updates)."""
+    """Ours (paper silent): Polyak rate of target networks, applied on actor updates (every
+    ``policy_delay`` critic updates, as TD3). MPE uses 0.01 with far more updates."""
     batch_size: int = 256
-    """Ours: sampled transitions per update. Issue 13 measured one batch-256 update per 64 env
-    steps (``update_every`` 4 at 16 envs) against batch 64 every 16 steps: at equal wall time
-    the larger, rarer updates learn more (less noise per gradient step, a quarter of the
-    per-update overhead)."""
-    update_every: int = 4
-    """Ours: batched env steps between updates (4 = one update every 64 env steps at 16 envs)."""
+    """Ours: sampled transitions per update, one update per 64 env steps. Issue 13's scratch
+    runs with this ratio learned where batch 64 every 16 steps (the earlier default, same
+    replay ratio) stayed near random: less noise per gradient step, a quarter of the
+    per-update overhead."""
+    update_every: int = 1
+    """Ours: batched env steps between updates (1 = one update every 64 env steps at 64 envs)."""
     buffer_size: int = 200_000
     """Ours: replay capacity in transitions (last 10,000 episodes; scans stored as uint8)."""
     learning_starts: int = 4_000
