@@ -247,3 +247,32 @@ def test_n_step_returns_stop_at_the_episode_end():
     bt = learner.sample(32)
     k_used = (bt["disc"].log() / math.log(cfg.gamma)).round()  # disc = gamma^k
     assert set(k_used.tolist()) == {1.0, 2.0}  # 2-step episodes: 2 from the first, 1 from the last
+
+
+def test_g_label_is_the_agents_own_contribution():
+    """Agent 0 steps onto a landmark while agent 1 walks away from another: the team reward
+    falls, but agent 0's difference label is positive and agent 1's negative."""
+    cfg, env, pol, learner = _learner(num_envs=1)
+    lms = torch.tensor([[0.5, 0.0], [-0.5, 0.0], [0.0, -0.6]])
+    env.reset()
+    env.reset_world_at(0, agent_pos=[[0.3, 0.0], [-0.5, 0.0], [0.0, -0.6]],
+                       agent_dir=[0.0, math.pi, 0.0], landmark_pos=lms)
+    obs, state = env.reset_world_at(0), env.state()
+    act = torch.tensor([[[0.0, 0.2], [math.pi, 0.2], [0.0, 0.0]]])
+    _, fin = pol.act(obs, deterministic=True, return_info=True)
+    nobs, r, done, _ = env.step(act)
+    learner.record(obs, fin, r, torch.full_like(r, float("nan")), done, state)
+    learner.record(nobs, fin, torch.zeros_like(r), r, done, env.state(), final=True)
+    buf = learner.buffer
+    row = env_i = torch.zeros(1, dtype=torch.long)
+    nrow = row + 1
+    gain, known = learner.fg.reward_gain(buf, row, env_i, nrow, buf.get("reward", row, env_i),
+                                         buf.get("prev_reward", row, env_i))
+    assert known.all()
+    assert gain[0, 0] == pytest.approx(0.2, abs=1e-4)    # 0.2 m closer to its landmark
+    assert gain[0, 1] == pytest.approx(-0.2, abs=1e-4)   # walked 0.2 m off its landmark
+    assert gain[0, 2] == pytest.approx(0.0, abs=1e-6)    # stood still
+    learner.cfg.g_label = "team"
+    gain_t, known_t = learner.fg.reward_gain(buf, row, env_i, nrow, buf.get("reward", row,
+                                             env_i), buf.get("prev_reward", row, env_i))
+    assert not known_t.any()  # the team label needs r^t: unknown at the first step

@@ -23,6 +23,7 @@ METHODS = ("vc", "base")
 COMMS = ("full", "owc", "none")
 TASKS = ("simple_spread", "predator_prey", "keep_away")
 CRITIC_INPUTS = ("state", "features")
+G_LABELS = ("difference", "team")
 
 
 @dataclass
@@ -167,6 +168,14 @@ class TrainConfig:
     view direction."""
     delta_r: float = 0.001
     """*paper*: y = 1 iff r^{t+1} - r^t > delta_r (eq. 5)."""
+    g_label: str = "difference"
+    """What eq. 5's r^{t+1} - r^t is for g's label. ``team``: the shared team reward, the
+    paper's literal reading; it mixes teammates' progress into 'did my view direction
+    help' (issue 13: at 600K steps only ~30 % of the directions the search chose faced an
+    uncovered landmark). ``difference`` (simple_spread; other tasks fall back to team): the
+    change of the team reward that the agent's own move made, R(P') - R(P' with the agent
+    still at its old position), on the true positions centralised training has -- a
+    difference reward (Wolpert and Tumer 2002). Training-time only; acting is unchanged."""
     vc_random_prob: float = 0.3
     """Ours: during training theta is a uniformly random candidate with this probability, else
     the f/g search result (Algorithm 2). Random directions give f and g data about every angle;
@@ -215,7 +224,8 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         for name, allowed in (("task", TASKS), ("algo", ALGOS), ("comm", COMMS),
-                              ("method", METHODS), ("critic_input", CRITIC_INPUTS)):
+                              ("method", METHODS), ("critic_input", CRITIC_INPUTS),
+                              ("g_label", G_LABELS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"TrainConfig.{name}={getattr(self, name)!r}: allowed {allowed}")
         for name in ("steps", "num_envs", "batch_size", "update_every", "policy_delay",

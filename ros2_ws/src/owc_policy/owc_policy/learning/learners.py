@@ -99,14 +99,40 @@ class FGTrainer:
             # every sampled row has its true next row (final rows, replay.py)
             mask = torch.ones(b.shape[0], dtype=torch.bool)
             lf = f_loss(team.f, hist, b.clamp_min(0), s_next, mask & (b >= 0))
-            y = ((r - pr)[:, sel] > self.cfg.delta_r).reshape(-1)
-            gmask = mask & torch.isfinite(pr[:, sel]).reshape(-1)
+            gain, known = self.reward_gain(buf, row, env, nrow, r, pr)
+            y = (gain[:, sel] > self.cfg.delta_r).reshape(-1)
+            gmask = mask & known[:, sel].reshape(-1)
             lg = g_loss(team.g, hist_g, s_next, y, gmask)
             opt.zero_grad()
             (lf + lg).backward()
             opt.step()
             out[f"f_loss{ti}"], out[f"g_loss{ti}"] = lf.item(), lg.item()
         return out
+
+
+    def reward_gain(self, buf: ReplayBuffer, row, env, nrow, r, pr):
+        """(gain [N, A], known [N, A] bool): what eq. 5 compares with delta_r.
+
+        g_label "team": r^{t+1} - r^t of the shared reward (unknown at an episode's first
+        step). "difference" (simple_spread): R(P^{t+1}) - R(P^{t+1} with agent i still at
+        its P^t), R = eq. 1 on the true positions of the replay's state rows: the change
+        of the team reward that agent i's own move made (a difference reward, Wolpert and
+        Tumer 2002), so teammates' progress does not count as the agent's view's merit."""
+        if self.cfg.g_label == "team" or self.cfg.task != "simple_spread":
+            gain = r - pr
+            return gain, torch.isfinite(gain)
+        from owc_sim.core.scenarios import SimpleSpread
+        a, e = self.spec.n_agents, self.spec.n_entities
+        pos = buf.get("state", row, env)[:, :2 * e].reshape(-1, e, 2)
+        pos2 = buf.get("state", nrow, env)[:, :2 * e].reshape(-1, e, 2)
+        lm, new, old = pos2[:, a:], pos2[:, :a], pos[:, :a]
+        cf = new[:, None].repeat(1, a, 1, 1)                            # [N, A(i), A, 2]
+        idx = torch.arange(a)
+        cf[:, idx, idx] = old
+        r_new = SimpleSpread.team_reward(new, lm)                       # [N]
+        r_cf = SimpleSpread.team_reward(cf, lm[:, None])                # [N, A]
+        gain = r_new[:, None] - r_cf
+        return gain, torch.ones_like(gain, dtype=torch.bool)
 
 
 class OffPolicyLearner:
@@ -346,7 +372,8 @@ class PPOLearner:
         self.buffer.add(obs, act_info["theta_rel"], act_info["s"], act_info["bins"], reward,
                         prev_reward, done, u=act_info["u"], logp=act_info["logp"],
                         value=act_info["value"], final=final,
-                        bins_greedy=act_info["bins_greedy"])
+                        bins_greedy=act_info["bins_greedy"],
+                        **({"state": state} if state is not None else {}))
         if final:
             self._last_done = True
         else:

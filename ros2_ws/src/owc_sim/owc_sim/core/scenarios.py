@@ -84,13 +84,23 @@ class SimpleSpread(Scenario):
                           collide=[True] * n + [False] * l,
                           max_distance=[self._good_default()] * n)
 
+    @staticmethod
+    def landmark_min_dists(agent_pos: torch.Tensor, landmark_pos: torch.Tensor) -> torch.Tensor:
+        """[..., A, 2], [..., L, 2] m -> [..., L] m, each landmark's nearest agent distance."""
+        diff = landmark_pos[..., :, None, :] - agent_pos[..., None, :, :]  # [..., L, A, 2]
+        return torch.sqrt((diff * diff).sum(-1)).min(-1).values
+
+    @classmethod
+    def team_reward(cls, agent_pos: torch.Tensor, landmark_pos: torch.Tensor) -> torch.Tensor:
+        """Eq. (1) for any batch shape: [..., A, 2], [..., L, 2] m -> [...]."""
+        return -cls.landmark_min_dists(agent_pos, landmark_pos).sum(-1)
+
     def _min_dists(self, world: World) -> torch.Tensor:
         a = world.n_agents
-        diff = world.pos[:, a:, None, :] - world.pos[:, None, :a, :]  # [B, L, A, 2]
-        return torch.sqrt((diff * diff).sum(-1)).min(-1).values  # [B, L] m
+        return self.landmark_min_dists(world.pos[:, :a], world.pos[:, a:])  # [B, L] m
 
     def reward(self, world: World) -> torch.Tensor:
-        team = -self._min_dists(world).sum(-1)  # [B] eq. (1)
+        team = -self._min_dists(world).sum(-1)  # [B] eq. (1), as team_reward
         a = world.n_agents
         hits = world.contact[:, :, :a].sum(-1).to(torch.float32)  # [B, A] other agents touched
         return team[:, None] - self.cfg.collision_penalty * hits
