@@ -1,0 +1,97 @@
+"""What a simple_spread policy does wrong: direction choice, stopping, idling.
+
+    .venv/bin/python benchmarks/policy_diagnostics.py --checkpoint runs/NAME/checkpoint
+    .venv/bin/python benchmarks/policy_diagnostics.py --scripted owc     # the reference
+
+Over ``--episodes`` deterministic episodes (privileged view, positions from the env), per
+agent-step:
+- ``facing``: the chosen direction is within +-10 deg of a landmark no agent covers yet
+  (for vc: the quality of the f / g search; for base: of the actor's theta),
+- ``idle_far``: s < 0.02 m while more than 0.1 m from every landmark,
+- ``stay_on``: s < 0.02 m while within 0.05 m of a landmark (inside its disc: out of sight),
+- the success at step 20 and "reached at any step".
+Last stdout line: one JSON object.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+for pkg in ("owc_sim", "owc_policy"):
+    sys.path.insert(0, str(REPO / "ros2_ws" / "src" / pkg))
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import torch  # noqa: E402
+
+
+@torch.no_grad()
+def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
+    from owc_policy.learning.evaluate import env_config, landmark_distances
+    from owc_sim.core import make_env
+    env = make_env(env_config(cfg, episodes, seed))
+    obs = env.reset()
+    policy.reset()
+    a = env.n_agents
+    n = {"facing": [0, 0], "idle_far": [0, 0], "stay_on": [0, 0]}
+    reached = None
+    for _ in range(cfg.max_steps):
+        pos = env.world.pos
+        d_al = torch.cdist(pos[:, :a], pos[:, a:])                     # [B, A, L] m
+        d = d_al.min(-1).values
+        act = policy.act(obs, deterministic=True)
+        vec = pos[:, None, a:] - pos[:, :a, None]                       # [B, A, L, 2]
+        err = torch.remainder(torch.atan2(vec[..., 1], vec[..., 0]) - act[..., 0, None]
+                              + math.pi, 2 * math.pi) - math.pi
+        free = d_al.min(1).values >= env.cfg.cover_threshold            # [B, L]
+        facing = ((err.abs() < math.radians(10)) & free[:, None]).any(-1)
+        s = act[..., 1]
+        far, on = d > 0.1, d < 0.05
+        for key, sel, hit in (("facing", far, facing), ("idle_far", far, s < 0.02),
+                              ("stay_on", on, s < 0.02)):
+            n[key][0] += int((sel & hit).sum())
+            n[key][1] += int(sel.sum())
+        obs, _, _, info = env.step(act)
+        now = landmark_distances(env) < env.cfg.cover_threshold
+        reached = now if reached is None else reached | now
+    out = {k: round(100 * v[0] / max(v[1], 1), 1) for k, v in n.items()}
+    out.update(success=round(100 * float(info["success"].mean()), 1),
+               reached_any=round(100 * float(reached.float().mean()), 1))
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--checkpoint", default=None)
+    p.add_argument("--scripted", choices=["full", "owc", "none"], default=None,
+                   help="diagnose the scripted reference policy with this comm instead")
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=777)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    if (args.checkpoint is None) == (args.scripted is None):
+        p.error("give exactly one of --checkpoint DIR and --scripted COMM")
+    if args.scripted:
+        from owc_policy.learning.config import TrainConfig
+        from owc_policy.learning.evaluate import env_config
+        from owc_policy.learning.scripted import make_scripted
+        from owc_sim.core import make_env
+        cfg = TrainConfig(comm=args.scripted)
+        policy = make_scripted(cfg, make_env(env_config(cfg, 1, args.seed)))
+    else:
+        from owc_policy.learning.checkpoint import load
+        cfg, _, policy, _ = load(args.checkpoint)
+    out = diagnose(policy, cfg, args.episodes, args.seed)
+    for k, v in out.items():
+        print(f"{k:12s} {v:6.1f} %")
+    print(json.dumps({"checkpoint": args.checkpoint or f"scripted/{args.scripted}", **out},
+                     sort_keys=True))
+
+
+if __name__ == "__main__":
+    main()
