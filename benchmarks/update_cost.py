@@ -87,7 +87,7 @@ def parts(lrn, repeats: int) -> dict:
     def actor():
         with lrn._amp():
             x = team.features(*bt["x_in"])[0].float()
-        lrn._actor_step(0, team, x, bt["ws"], bt["th"], bt["act"])
+        lrn._actor_step(0, team, x, bt)
 
     return {"sample": _ms(lambda: lrn.sample(lrn.cfg.batch_size), repeats),
             "td_target": _ms(lambda: lrn.td_target(0, bt), repeats),

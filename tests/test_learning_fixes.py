@@ -118,7 +118,7 @@ def test_state_critic_reads_the_true_state():
     assert torch.allclose(st[:, :2 * e].reshape(-1, e, 2), env.world.pos)
     assert torch.allclose(st[:, 2 * e:2 * e + a], torch.cos(env.world.view_dir))
     critic_in = pol.teams[0].critic.mlp.layers[0].in_features
-    assert critic_in == env.state_dim + 3 * a
+    assert critic_in == env.state_dim + 5 * a  # world-frame actions (policy.critic_action)
     # the encoder is trained through the actor: its weights move on an actor update
     _fill_episode(env, pol, learner)
     w0 = pol.teams[0].encoder.net[0].weight.clone()
@@ -276,3 +276,16 @@ def test_g_label_is_the_agents_own_contribution():
     gain_t, known_t = learner.fg.reward_gain(buf, row, env_i, nrow, buf.get("reward", row,
                                              env_i), buf.get("prev_reward", row, env_i))
     assert not known_t.any()  # the team label needs r^t: unknown at the first step
+
+
+def test_state_critic_gets_world_frame_displacements():
+    """The same relative turn means different moves for agents facing different ways; the
+    state critic's action input is the world-frame displacement (s / S)(cos, sin)."""
+    from owc_policy.learning.policy import critic_action
+    md = torch.tensor([0.2, 0.2])
+    a = critic_action(torch.tensor([math.pi / 2, math.pi / 2]), torch.tensor([0.2, 0.1]), md,
+                      torch.tensor([0.0, math.pi / 2]))
+    assert torch.allclose(a[0], torch.tensor([0.0, 1.0, 1.0, 0.0, 1.0]), atol=1e-6)
+    assert torch.allclose(a[1], torch.tensor([-1.0, 0.0, 0.0, -0.5, 0.0]), atol=1e-6)
+    rel = critic_action(torch.tensor([0.0]), torch.tensor([0.1]), md[:1])
+    assert rel.shape == (1, 3)  # the features critics keep the agent's own frame

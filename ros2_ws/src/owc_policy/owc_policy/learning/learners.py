@@ -251,7 +251,10 @@ class OffPolicyLearner:
               "th2": buf.get("theta_rel", nrow, env), "s2": buf.get("s", nrow, env),
               "reward": buf.get("reward", row, env) if ret is None else ret,
               "disc": disc, "ws": None, "ws2": None}
-        bt["act"] = critic_action(bt["th"], bt["s"], self.policy.max_dist)
+        bt["vd"] = bt["vd2"] = None
+        if self.state_critic:  # world-frame actions for the world-frame critic
+            bt["vd"], bt["vd2"] = buf.get("view_dir", row, env), buf.get("view_dir", nrow, env)
+        bt["act"] = critic_action(bt["th"], bt["s"], self.policy.max_dist, bt["vd"])
         if self.state_critic:
             bt["ws"], bt["ws2"] = buf.get("state", row, env), buf.get("state", nrow, env)
         return bt
@@ -274,8 +277,9 @@ class OffPolicyLearner:
         with self._amp():
             u2 = self._smooth(tt.actor(tt.actor_input(x2[:, sel], th_next)).float())
         tr2, sd2 = squash(u2, team.method, md[sel], th_next)
-        act2 = critic_action(bt["th2"], bt["s2"], md).clone()
-        act2[:, sel] = critic_action(tr2, sd2, md[sel])
+        vd2 = bt["vd2"]
+        act2 = critic_action(bt["th2"], bt["s2"], md, vd2).clone()
+        act2[:, sel] = critic_action(tr2, sd2, md[sel], None if vd2 is None else vd2[:, sel])
         q2 = self._q(tt, self._critic_in(x2, bt["ws2"], act2, sel))
         return bt["reward"][:, sel] + bt["disc"][:, None] * q2
 
@@ -301,8 +305,7 @@ class OffPolicyLearner:
             self.critic_opts[ti].step()
             out[f"critic_loss{ti}"], out[f"q{ti}"] = lc.item(), q.mean().item()
             if do_actor:
-                out[f"actor_loss{ti}"] = self._actor_step(ti, team, x, bt["ws"], bt["th"],
-                                                          bt["act"])
+                out[f"actor_loss{ti}"] = self._actor_step(ti, team, x, bt)
         if do_actor:
             soft_update(self.target, self.policy, cfg.tau)
         out.update(self.fg.update(self.buffer))
@@ -313,18 +316,18 @@ class OffPolicyLearner:
     def _opt_params(opt: torch.optim.Optimizer) -> List[nn.Parameter]:
         return [p for g in opt.param_groups for p in g["params"]]
 
-    def _actor_step(self, ti: int, team: TeamModel, x, ws, th, act) -> float:
+    def _actor_step(self, ti: int, team: TeamModel, x, bt: dict) -> float:
         """Deterministic policy gradient through the (just updated) critic. With the state
         critic the features keep their graph, so this loss trains the encoder too."""
         sel, md = team.agents, self.policy.max_dist
         xa = x if self.state_critic else x.detach()
-        th_own = th[:, sel]
+        th_own, vd = bt["th"][:, sel], bt["vd"]
         with self._amp():
             pre = team.actor(team.actor_input(xa[:, sel], th_own)).float()
         tr, sd = squash(pre, team.method, md[sel], th_own)
-        act_pi = act.clone()
-        act_pi[:, sel] = critic_action(tr, sd, md[sel])
-        qa = self._q(team, self._critic_in(xa, ws, act_pi, sel))
+        act_pi = bt["act"].clone()
+        act_pi[:, sel] = critic_action(tr, sd, md[sel], None if vd is None else vd[:, sel])
+        qa = self._q(team, self._critic_in(xa, bt["ws"], act_pi, sel))
         out_of_range = torch.relu(pre.abs() - 1.0)
         la = -qa.mean() + self.cfg.action_penalty * (out_of_range ** 2).mean()
         opt = self.actor_opts[ti]

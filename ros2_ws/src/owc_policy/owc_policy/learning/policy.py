@@ -62,8 +62,8 @@ class TeamModel(nn.Module):
         elif cfg.critic_input == "state":  # centralised, asymmetric: true state + all actions
             if spec.world_state_dim < 1:
                 raise ValueError("critic_input 'state' needs EnvSpec.world_state_dim")
-            self.critic = Critic(spec.world_state_dim + a * 3, len(agents), cfg.mlp_hidden,
-                                 cfg.mlp_layers)
+            self.critic = Critic(spec.world_state_dim + a * STATE_ACTION_DIM, len(agents),
+                                 cfg.mlp_hidden, cfg.mlp_layers)
         else:  # centralised: every agent's features and action -> Q per team agent
             self.critic = Critic(a * (self.agent_dim + 3), len(agents), cfg.mlp_hidden,
                                  cfg.mlp_layers)
@@ -124,9 +124,23 @@ def squash(u: torch.Tensor, method: str, max_dist: torch.Tensor,
     return theta_rel, s
 
 
-def critic_action(theta_rel: torch.Tensor, s: torch.Tensor, max_dist: torch.Tensor):
-    """[.., 3] = cos, sin of theta_rel, s scaled to [-1, 1]."""
-    return torch.stack([torch.cos(theta_rel), torch.sin(theta_rel), 2 * s / max_dist - 1], -1)
+def critic_action(theta_rel: torch.Tensor, s: torch.Tensor, max_dist: torch.Tensor,
+                  view_dir: Optional[torch.Tensor] = None):
+    """Action as a critic input. Without view_dir: [.., 3] = cos, sin of theta_rel, s scaled
+    to [-1, 1] (the features critics, which see the agent's own frame). With view_dir (the
+    state critic, which sees the world frame): [.., 5] = cos, sin of the absolute heading
+    view_dir + theta_rel, s scaled to [-1, 1], and the displacement (s / S)(cos, sin): where
+    the agent moves, in the frame of the positions the critic reads, so Q need not learn to
+    rotate the relative angle by the view direction."""
+    if view_dir is None:
+        return torch.stack([torch.cos(theta_rel), torch.sin(theta_rel), 2 * s / max_dist - 1],
+                           -1)
+    c, sn = torch.cos(view_dir + theta_rel), torch.sin(view_dir + theta_rel)
+    frac = s / max_dist
+    return torch.stack([c, sn, 2 * frac - 1, frac * c, frac * sn], -1)
+
+
+STATE_ACTION_DIM = 5  # critic_action with view_dir
 
 
 class Policy(nn.Module):
