@@ -289,3 +289,37 @@ def test_state_critic_gets_world_frame_displacements():
     assert torch.allclose(a[1], torch.tensor([-1.0, 0.0, 0.0, -0.5, 0.0]), atol=1e-6)
     rel = critic_action(torch.tensor([0.0]), torch.tensor([0.1]), md[:1])
     assert rel.shape == (1, 3)  # the features critics keep the agent's own frame
+
+
+def test_f_with_theta_input_is_one_rule_for_every_candidate():
+    """FNetTheta: all-candidate logits equal the per-candidate ones, and it learns 'visible
+    after the turn' for all 36 candidates from one taken candidate per sample."""
+    from owc_policy.learning.networks import FNetTheta
+    from owc_policy.learning.vc import candidate_angles, f_loss
+    torch.manual_seed(0)
+    k_n, m, t = 36, 4, 1
+    ang = candidate_angles(k_n)
+    f = FNetTheta(5 + t * m * 3, t * m * 3, m, ang, 64, 4)
+    assert len(f.mlp.layers) + 1 == 4  # the paper's 4-layer f
+    n = 256
+    bearing = (torch.rand(n) * 2 - 1) * math.radians(50)          # entity 0 seen at bearing
+    bear = torch.zeros(n, t, m, 3)
+    bear[:, 0, 0] = torch.stack([torch.ones(n), bearing.cos(), bearing.sin()], -1)
+    x = torch.cat([torch.zeros(n, 5), bear.reshape(n, -1)], -1)
+    k = torch.randint(0, k_n, (n,))
+    assert torch.allclose(f(x)[torch.arange(n), k], f.at(x, k), atol=1e-5)
+    # visible after turning by theta_k iff |bearing - theta_k| < 50 deg
+    opt = torch.optim.Adam(f.parameters(), lr=3e-3)
+    for _ in range(300):
+        kk = torch.randint(0, k_n, (n,))
+        rel = torch.remainder(bearing - ang[kk] + math.pi, 2 * math.pi) - math.pi
+        target = torch.zeros(n, m)
+        target[:, 0] = (rel.abs() < math.radians(50)).float()
+        loss = f_loss(f, x, kk, target, torch.ones(n, dtype=torch.bool))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    rel = torch.remainder(bearing[:, None] - ang[None] + math.pi, 2 * math.pi) - math.pi
+    truth = rel.abs() < math.radians(50)
+    pred = torch.sigmoid(f(x)[..., 0]) > 0.5
+    assert (pred == truth).float().mean() > 0.93  # 'never visible' would score ~0.72

@@ -190,6 +190,13 @@ class TrainConfig:
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
     not leak into the target)."""
+    f_theta_input: bool = True
+    """Ours: f takes theta as an input, f(history, theta) as eq. 2 writes it, one network for
+    all candidates with the own-scan bearings turned into each candidate's frame
+    (networks.FNetTheta). False: one output block per candidate (FNet), which must learn the
+    same geometry 36 times from the ~1/36 of the data each block gets: issue 13 measured
+    its per-candidate landmark visibility right 79 % of the time at 200K steps, where
+    always predicting 'not visible' is right 72 %."""
     fg_batch_size: int = 128
     """Ours: transitions per f / g update (one f and one g step per actor-critic update); f and
     g see no pixels, so this is cheap."""
@@ -267,4 +274,4 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "conv_layers", "conv_filters", "conv_kernel", "conv_stride", "conv_padding",
                "mlp_layers", "mlp_hidden", "fg_layers", "fg_hidden", "lstm_hidden",
                "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
-               "critic_input")
+               "critic_input", "f_theta_input")

@@ -11,6 +11,8 @@
 - ``FNet`` (eq. 2): history -> logits of S-hat^{t+1} for all N_D candidate directions in one
   pass (theta enters as the index of the output block, i.e. f(., theta_k) for the k-th
   candidate; exactly the quantised thetas Algorithm 2 evaluates).
+- ``FNetTheta``: f with theta as an input (TrainConfig.f_theta_input), one network for all
+  candidates, the own-scan bearings turned into each candidate's frame.
 - ``GNet`` (eq. 4): [history with the own newest row replaced, S-hat] -> logit of
   P(r^{t+1} - r^t > dr). Its first layer is split (history part / S-hat part), which is the
   same linear map as one layer on the concatenation, so the history part is computed once for
@@ -93,6 +95,57 @@ class FNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.mlp(x).reshape(*x.shape[:-1], self.k, self.m)
+
+
+class FNetTheta(nn.Module):
+    """f(history, theta) with theta an input (eq. 2 as written), shared by all candidates.
+
+    The input's last ``bearing_dim`` columns are the own-scan bearings (per history step and
+    entity: seen, cos, sin of its angle from the view direction; features.scan_bearings).
+    For candidate theta_k they are turned into the candidate's frame (angle - theta_k), so
+    "the landmark at -30 deg is ahead after turning by -30 deg" is one rule for every k,
+    learnt once, where FNet must learn it per output block. The first layer is split
+    (history / turned bearings / cos, sin theta), the same linear map as one layer on the
+    concatenation, so the history part is computed once for all candidates.
+    """
+
+    def __init__(self, n_in: int, bearing_dim: int, n_entities: int, angles: torch.Tensor,
+                 hidden: int, layers: int) -> None:
+        super().__init__()
+        self.m, self.k, self.nb = n_entities, angles.numel(), bearing_dim
+        self.register_buffer("angles", angles.clone())
+        self.hist = nn.Linear(n_in - bearing_dim, hidden)
+        self.bear = nn.Linear(bearing_dim, hidden, bias=False)
+        self.theta = nn.Linear(2, hidden, bias=False)
+        # the split first layer + layers - 1 more = the paper's 4-layer f
+        self.mlp = MLP(hidden, n_entities, hidden, layers - 1)
+
+    def _first(self, x: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
+        """x [N, D], theta [N, K'] rad -> first-layer pre-activation [N, K', H]."""
+        hist, bear = x[:, :-self.nb], x[:, -self.nb:].reshape(x.shape[0], -1, 3)
+        seen, c, s = bear[..., 0], bear[..., 1], bear[..., 2]            # [N, T*M]
+        ct, st = torch.cos(theta)[..., None], torch.sin(theta)[..., None]  # [N, K', 1]
+        turned = torch.stack([seen[:, None].expand(-1, theta.shape[1], -1),
+                              c[:, None] * ct + s[:, None] * st,          # cos(angle - theta)
+                              s[:, None] * ct - c[:, None] * st], -1)     # sin(angle - theta)
+        turned = turned.reshape(*theta.shape, -1)
+        return (self.hist(hist)[:, None] + self.bear(turned)
+                + self.theta(torch.stack([ct[..., 0], st[..., 0]], -1)))
+
+    def _rest(self, first: torch.Tensor) -> torch.Tensor:
+        h = first
+        for layer in self.mlp.layers:
+            h = layer(torch.relu(h))
+        return h
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x [N, D] -> logits [N, N_D, M] for every candidate."""
+        theta = self.angles[None].expand(x.shape[0], -1)
+        return self._rest(self._first(x, theta))
+
+    def at(self, x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+        """Logits [N, M] at one candidate index per row (training: the taken one)."""
+        return self._rest(self._first(x, self.angles[k][:, None]))[:, 0]
 
 
 class GNet(nn.Module):

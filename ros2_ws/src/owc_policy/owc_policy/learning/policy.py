@@ -22,7 +22,7 @@ from torch import nn
 
 from .config import TrainConfig
 from .features import EnvSpec, g_history, obs_vectors, scan_bearings
-from .networks import AttentionComm, ConvEncoder, Critic, FNet, GNet, MLP
+from .networks import AttentionComm, ConvEncoder, Critic, FNet, FNetTheta, GNet, MLP
 from .vc import candidate_angles, search
 
 
@@ -67,12 +67,20 @@ class TeamModel(nn.Module):
         else:  # centralised: every agent's features and action -> Q per team agent
             self.critic = Critic(a * (self.agent_dim + 3), len(agents), cfg.mlp_hidden,
                                  cfg.mlp_layers)
-        self.f: Optional[FNet] = None
+        self.f: Optional[nn.Module] = None
         self.g: Optional[GNet] = None
         if method == "vc":
             hist = spec.state_dim + spec.comm_dim
             extra_f = spec.bearing_dim if cfg.f_scan_bearings else 0
-            self.f = FNet(hist + extra_f, m, cfg.n_directions, cfg.fg_hidden, cfg.fg_layers)
+            if cfg.f_theta_input:
+                if not cfg.f_scan_bearings:
+                    raise ValueError("f_theta_input needs f_scan_bearings (it turns them)")
+                self.f = FNetTheta(hist + extra_f, extra_f, m,
+                                   candidate_angles(cfg.n_directions), cfg.fg_hidden,
+                                   cfg.fg_layers)
+            else:
+                self.f = FNet(hist + extra_f, m, cfg.n_directions, cfg.fg_hidden,
+                              cfg.fg_layers)
             self.g = GNet(hist, m, cfg.fg_hidden, cfg.fg_layers)
 
     # -- feature pipeline --------------------------------------------------------------
