@@ -50,7 +50,7 @@ def test_encoder_and_heads_shapes():
     t = pol.teams[0]
     # paper sizes: actor / critic 5 linear layers of 256, f / g 4 of 256, conv 4 x 64 k4
     assert len(t.actor.layers) == 5 and t.actor.layers[1].weight.shape == (256, 256)
-    assert len(t.critic.mlp.layers) == 5 and len(t.f.mlp.layers) == 4
+    assert len(t.critic.mlp.layers) == 5 and t.f.n_layers == 4
     assert len(t.g.mlp.layers) == 4 and t.g.mlp.layers[1].weight.shape == (256, 256)
     convs = [m for m in t.encoder.net if isinstance(m, torch.nn.Conv1d)]
     assert len(convs) == 4 and all(c.out_channels == 64 and c.kernel_size == (4,) for c in convs)

@@ -93,6 +93,10 @@ class FNet(nn.Module):
         self.m, self.k = n_entities, n_directions
         self.mlp = MLP(n_in, n_entities * n_directions, hidden, layers)
 
+    @property
+    def n_layers(self) -> int:
+        return len(self.mlp.layers)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.mlp(x).reshape(*x.shape[:-1], self.k, self.m)
 
@@ -138,10 +142,15 @@ class FNetTheta(nn.Module):
             h = layer(torch.relu(h))
         return h
 
+    @property
+    def n_layers(self) -> int:
+        return 1 + len(self.mlp.layers)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """x [N, D] -> logits [N, N_D, M] for every candidate."""
-        theta = self.angles[None].expand(x.shape[0], -1)
-        return self._rest(self._first(x, theta))
+        """x [..., D] -> logits [..., N_D, M] for every candidate."""
+        flat = x.reshape(-1, x.shape[-1])
+        theta = self.angles[None].expand(flat.shape[0], -1)
+        return self._rest(self._first(flat, theta)).reshape(*x.shape[:-1], self.k, self.m)
 
     def at(self, x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
         """Logits [N, M] at one candidate index per row (training: the taken one)."""
