@@ -45,6 +45,7 @@ def filled_learner(cfg: TrainConfig, episodes: int = 3):
     lrn = make_learner(cfg, spec, pol, torch.Generator().manual_seed(0))
     for _ in range(episodes):
         obs, state = env.reset(), env.state()
+        pol.reset()
         prev = torch.full((cfg.num_envs, env.n_agents), float("nan"))
         for _ in range(cfg.max_steps):
             a, info = pol.act(obs, deterministic=False, vc_random_prob=1.0, return_info=True)

@@ -323,3 +323,30 @@ def test_f_with_theta_input_is_one_rule_for_every_candidate():
     truth = rel.abs() < math.radians(50)
     pred = torch.sigmoid(f(x)[..., 0]) > 0.5
     assert (pred == truth).float().mean() > 0.93  # 'never visible' would score ~0.72
+
+
+def test_actor_knows_which_history_slots_are_real():
+    """At an episode's first step the T slots are copies of the reset frame; standing still
+    for T - 1 steps must not look the same (history_mask): the step count since reset()
+    sets the validity input, and a reset clears it."""
+    from owc_policy.learning.policy import history_valid
+    assert history_valid(torch.tensor([0, 1, 2, 7]), 3).tolist() == [
+        [0, 0, 1], [0, 1, 1], [1, 1, 1], [1, 1, 1]]
+    cfg, env, pol, learner = _learner(num_envs=2)
+    obs = env.reset()
+    pol.reset()
+    steps = []
+    for _ in range(3):
+        _, info = pol.act(obs, return_info=True)
+        steps.append(info["steps"].tolist())
+    assert steps == [[0, 0], [1, 1], [2, 2]]
+    pol.reset(torch.tensor([True, False]))
+    _, info = pol.act(obs, return_info=True)
+    assert info["steps"].tolist() == [0, 3]
+    team = pol.teams[0]
+    x = torch.zeros(2, 3, team.agent_dim)
+    th = torch.zeros(2, 3)
+    with pytest.raises(ValueError, match="valid"):
+        team.actor_input(x, th)
+    inp = team.actor_input(x, th, history_valid(torch.tensor([0, 5]), 3))
+    assert not torch.equal(inp[0], inp[1])  # same frames, different validity

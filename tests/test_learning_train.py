@@ -90,10 +90,12 @@ def test_one_robot_observation_gives_the_batched_action(tmp_path):
     pol = ckpt.load_policy(tmp_path / cfg.run_name / "checkpoint")
     env = make_env(EnvConfig(batch_size=1, comm="owc", seed=3))
     obs = env.reset()
+    pol.reset()  # every episode starts with reset(), as RobotAgent does on its first step
     full = pol.act(obs)
     for k in range(3):
         ob = ObservationBuilder(k, 3, env.palette)
         msgs = [(j, obs.pos[0, j], float(obs.view_dir[0, j]), obs.self_topology[0, j])
                 for j in range(3) if j != k and bool(obs.heard[0, k, -1, j])]
         one = ob.update(obs.scans[0, k, -1], obs.pos[0, k], float(obs.view_dir[0, k]), msgs)
+        pol.reset()  # robot k's first step too
         assert torch.allclose(pol.act(one, agents=[k])[0, 0], full[0, k], atol=1e-5)

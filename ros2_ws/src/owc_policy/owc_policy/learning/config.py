@@ -153,6 +153,13 @@ class TrainConfig:
     """Ours: run the conv encoder and the actor of the off-policy update under bf16 autocast
     (weights, critic, targets, losses and Adam stay float32). ~2x on those passes on a CPU
     with AMX (benchmarks/update_cost.py); off by default until measured on learning."""
+    history_mask: bool = True
+    """Ours: the actor also reads which of the T history slots hold observations of this
+    episode (1) and which are copies of the reset frame (0): Policy counts its act calls
+    since reset(). Without it, 'I have not moved for two steps' (parked on a landmark, which
+    is out of sight from inside its disc) reads the same as the first step of an episode,
+    whose history is T copies; issue 13 measured agents leaving the landmark they stood on
+    on 40-78 % of their steps there."""
     n_step: int = 1
     """Critic targets from n-step returns (G + gamma^k Q', k <= n, cut at the episode's end;
     replay.py ``n_step``): reward reaches the value n times faster, at the price of a bias
@@ -274,4 +281,4 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "conv_layers", "conv_filters", "conv_kernel", "conv_stride", "conv_padding",
                "mlp_layers", "mlp_hidden", "fg_layers", "fg_hidden", "lstm_hidden",
                "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
-               "critic_input", "f_theta_input")
+               "critic_input", "f_theta_input", "history_mask")

@@ -31,7 +31,7 @@ from torch import nn
 
 from .config import TrainConfig
 from .features import EnvSpec, g_history, obs_vectors
-from .policy import Policy, TeamModel, critic_action, squash
+from .policy import Policy, TeamModel, critic_action, history_valid, squash
 from .replay import ReplayBuffer
 from .vc import f_loss, g_loss
 
@@ -191,7 +191,7 @@ class OffPolicyLearner:
         extra = {"state": state} if state is not None else {}
         self.buffer.add(obs, act_info["theta_rel"], act_info["s"], act_info["bins"], reward,
                         prev_reward, done, rnn=act_info.get("rnn_in"), final=final,
-                        bins_greedy=act_info["bins_greedy"], **extra)
+                        bins_greedy=act_info["bins_greedy"], steps=act_info["steps"], **extra)
 
     def ready(self) -> bool:
         return self.buffer.size * self.cfg.num_envs >= min(self.cfg.learning_starts,
@@ -251,6 +251,9 @@ class OffPolicyLearner:
               "th2": buf.get("theta_rel", nrow, env), "s2": buf.get("s", nrow, env),
               "reward": buf.get("reward", row, env) if ret is None else ret,
               "disc": disc, "ws": None, "ws2": None}
+        hist = self.spec.history
+        bt["valid"] = history_valid(buf.get("steps", row, env), hist)
+        bt["valid2"] = history_valid(buf.get("steps", nrow, env), hist)
         bt["vd"] = bt["vd2"] = None
         if self.state_critic:  # world-frame actions for the world-frame critic
             bt["vd"], bt["vd2"] = buf.get("view_dir", row, env), buf.get("view_dir", nrow, env)
@@ -275,7 +278,8 @@ class OffPolicyLearner:
         th_next = self._next_theta(team, bt["nrow"], bt["env"]) if team.method == "vc" \
             else bt["th2"][:, sel]
         with self._amp():
-            u2 = self._smooth(tt.actor(tt.actor_input(x2[:, sel], th_next)).float())
+            u2 = self._smooth(tt.actor(tt.actor_input(x2[:, sel], th_next,
+                                                      bt["valid2"])).float())
         tr2, sd2 = squash(u2, team.method, md[sel], th_next)
         vd2 = bt["vd2"]
         act2 = critic_action(bt["th2"], bt["s2"], md, vd2).clone()
@@ -323,7 +327,7 @@ class OffPolicyLearner:
         xa = x if self.state_critic else x.detach()
         th_own, vd = bt["th"][:, sel], bt["vd"]
         with self._amp():
-            pre = team.actor(team.actor_input(xa[:, sel], th_own)).float()
+            pre = team.actor(team.actor_input(xa[:, sel], th_own, bt["valid"])).float()
         tr, sd = squash(pre, team.method, md[sel], th_own)
         act_pi = bt["act"].clone()
         act_pi[:, sel] = critic_action(tr, sd, md[sel], None if vd is None else vd[:, sel])
@@ -375,7 +379,7 @@ class PPOLearner:
         self.buffer.add(obs, act_info["theta_rel"], act_info["s"], act_info["bins"], reward,
                         prev_reward, done, u=act_info["u"], logp=act_info["logp"],
                         value=act_info["value"], final=final,
-                        bins_greedy=act_info["bins_greedy"],
+                        bins_greedy=act_info["bins_greedy"], steps=act_info["steps"],
                         **({"state": state} if state is not None else {}))
         if final:
             self._last_done = True
@@ -423,6 +427,7 @@ class PPOLearner:
             old_logp = d["logp"][rows][:, :, sel].reshape(flat, n)
             u_old = d["u"][rows][:, :, sel].reshape(flat, n, 2)[..., :team.n_act]
             th_old = d["theta_rel"][rows][:, :, sel].reshape(flat, n)
+            steps_old = d["steps"][rows].reshape(flat)
             opt = self.opts[ti]
             for _ in range(cfg.ppo_epochs):
                 perm = torch.randperm(flat, generator=self.gen)
@@ -431,7 +436,8 @@ class PPOLearner:
                     o = buf.obs(r_idx[mb], e_idx[mb])
                     si, st, cm = obs_vectors(o, None, self.spec.n_agents)
                     x, _ = team.features(si[:, sel], st[:, sel], cm[:, sel])
-                    inp = team.actor_input(x, th_old[mb] if team.method == "vc" else None)
+                    inp = team.actor_input(x, th_old[mb] if team.method == "vc" else None,
+                                           history_valid(steps_old[mb], self.spec.history))
                     mean = team.actor(inp)
                     std = team.log_std.exp()
                     logp = (-((u_old[mb] - mean) ** 2) / (2 * std ** 2) - team.log_std

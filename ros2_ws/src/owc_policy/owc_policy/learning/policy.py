@@ -52,7 +52,8 @@ class TeamModel(nn.Module):
         else:
             self.agent_dim = feat + spec.state_dim + spec.comm_dim
         self.n_act = 1 if method == "vc" else 2
-        extra = 2 if method == "vc" else 0
+        self.history_mask = cfg.history_mask
+        extra = (2 if method == "vc" else 0) + (t if cfg.history_mask else 0)
         self.actor = MLP(self.agent_dim + extra, self.n_act, cfg.mlp_hidden, cfg.mlp_layers)
         if cfg.algo == "marl_trans":
             self.log_std = nn.Parameter(torch.full((self.n_act,), -0.5))
@@ -112,11 +113,25 @@ class TeamModel(nn.Module):
         ctx = self.attn(q, msgs, mask).reshape(*lead, -1)
         return torch.cat([z, state, ctx], -1)
 
-    def actor_input(self, x: torch.Tensor, theta_rel: Optional[torch.Tensor]) -> torch.Tensor:
+    def actor_input(self, x: torch.Tensor, theta_rel: Optional[torch.Tensor],
+                    valid: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """x [.., n, D] (+ cos, sin of theta_rel [.., n] for vc) (+ history validity
+        [.., T] of each env, TrainConfig.history_mask)."""
+        parts = [x]
         if self.method == "vc":
-            return torch.cat([x, torch.cos(theta_rel)[..., None],
-                              torch.sin(theta_rel)[..., None]], -1)
-        return x
+            parts += [torch.cos(theta_rel)[..., None], torch.sin(theta_rel)[..., None]]
+        if self.history_mask:
+            if valid is None:
+                raise ValueError("this policy reads the history validity: pass valid")
+            parts.append(valid[..., None, :].expand(*x.shape[:-1], valid.shape[-1]))
+        return torch.cat(parts, -1)
+
+
+def history_valid(steps: torch.Tensor, history: int) -> torch.Tensor:
+    """steps [B] since the episode's reset -> [B, T] float: 1 where the history slot (oldest
+    first) holds an observation of this episode, 0 where it is a copy of the reset frame."""
+    j = torch.arange(history, device=steps.device)
+    return (steps[:, None] >= history - 1 - j).float()
 
 
 def squash(u: torch.Tensor, method: str, max_dist: torch.Tensor,
@@ -169,13 +184,18 @@ class Policy(nn.Module):
         self.register_buffer("palette", torch.tensor(pal, dtype=torch.float32))
         self.fov = math.radians(cfg.fov_deg)
         self.rnn: Dict[int, Tuple[torch.Tensor, torch.Tensor]] = {}
+        self.steps: Optional[torch.Tensor] = None  # [B] act calls since each env's reset
         self.noise_std = 0.0
 
     def reset(self, env_mask: Optional[torch.Tensor] = None) -> None:
-        """Clear recurrent state (all envs, or those where env_mask [B] is True)."""
+        """Clear recurrent state and step counts (all envs, or where env_mask [B] is True).
+        Call it at every episode start: the step count says which history slots are real."""
         if env_mask is None:
             self.rnn = {}
+            self.steps = None
             return
+        if self.steps is not None:
+            self.steps = torch.where(env_mask, torch.zeros_like(self.steps), self.steps)
         for k, (h, c) in self.rnn.items():
             keep = (~env_mask).float().view(-1, *([1] * (h.dim() - 1)))
             self.rnn[k] = (h * keep, c * keep)
@@ -231,6 +251,11 @@ class Policy(nn.Module):
         logp = torch.zeros(b, a_obs, device=dev)
         value = torch.zeros(b, a_obs, device=dev)
         rnn_in: Dict[int, Tuple[torch.Tensor, torch.Tensor]] = {}
+        if self.steps is None or self.steps.shape[0] != b:
+            self.steps = torch.zeros(b, dtype=torch.long, device=dev)
+        steps = self.steps
+        valid = history_valid(steps, self.spec.history)                # [B, T]
+        self.steps = steps + 1
         for ti, team in enumerate(self.teams):
             sel = [k for k, ag in enumerate(agents) if self.team_of(ag) == ti]
             if not sel:
@@ -268,14 +293,14 @@ class Policy(nn.Module):
                     k_best = torch.where(rnd < vc_random_prob, k_rand, k_best)
                 bins[:, sel] = k_best
                 th = self.angles[k_best]
-            mean = team.actor(team.actor_input(x, th))
+            mean = team.actor(team.actor_input(x, th, valid))
             if team.algo == "marl_trans":
                 std = team.log_std.exp()
                 pre = mean if deterministic else mean + std * torch.randn(
                     mean.shape, generator=generator, device=dev)
                 logp[:, sel] = (-((pre - mean) ** 2) / (2 * std ** 2) - team.log_std
                                 - 0.5 * math.log(2 * math.pi)).sum(-1)
-                value[:, sel] = team.critic(team.actor_input(x, th)).squeeze(-1)
+                value[:, sel] = team.critic(team.actor_input(x, th, valid)).squeeze(-1)
                 u = pre.clamp(-1, 1)
             else:
                 u = mean
@@ -289,6 +314,6 @@ class Policy(nn.Module):
         action = torch.stack([wrap(obs.view_dir + theta_rel), s], -1)
         if return_info:
             return action, {"theta_rel": theta_rel, "s": s, "bins": bins,
-                            "bins_greedy": bins_greedy, "u": u_all,
+                            "bins_greedy": bins_greedy, "u": u_all, "steps": steps,
                             "logp": logp, "value": value, "rnn_in": rnn_in}
         return action

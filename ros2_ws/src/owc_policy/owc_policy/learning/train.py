@@ -168,10 +168,10 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
                    "noise": round(policy.noise_std, 4)}
             if cfg.eval_every and env_steps >= next_eval:
                 next_eval += cfg.eval_every
-                rnn = policy.rnn  # evaluate resets it; training may be mid-episode
-                ev = evaluate(policy, cfg, cfg.eval_episodes, batch_size=cfg.eval_episodes,
-                              seed=20_000 + cfg.seed)
-                policy.rnn = rnn
+                rnn, steps = policy.rnn, policy.steps  # evaluate resets them; training
+                ev = evaluate(policy, cfg, cfg.eval_episodes,  # may be mid-episode
+                              batch_size=cfg.eval_episodes, seed=20_000 + cfg.seed)
+                policy.rnn, policy.steps = rnn, steps
                 row["eval_success"] = round(ev["success_rate"], 3)
                 row["eval_success_r02"] = round(ev.get("success_r02", float("nan")), 3)
             for c in cols[N_FIXED_COLS:]:
