@@ -136,6 +136,11 @@ class TrainConfig:
     agent's visual features (the encoder is trained by the critic). Issue 13 measured that
     argmax_theta Q of the ``features`` critic pointed no closer to a landmark than chance.
     DDPG's critic is decentralised and always reads the agent's own features."""
+    world_frame_actions: bool = True
+    """Ours: the state critic reads each agent's action in the world frame (absolute heading
+    and displacement, policy.critic_action) like the positions it reads, instead of the
+    turn relative to the agent's own view, which Q would have to rotate by the view
+    direction itself (measured in results/ablation.md)."""
     action_penalty: float = 0.1
     """Ours: weight of mean(relu(|u| - 1)^2) in the actor loss. The actor's outputs u are used
     clipped to [-1, 1] (s = S (u + 1) / 2), so the gradient of Q reaches every s in [0, S] in
@@ -281,4 +286,4 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "conv_layers", "conv_filters", "conv_kernel", "conv_stride", "conv_padding",
                "mlp_layers", "mlp_hidden", "fg_layers", "fg_hidden", "lstm_hidden",
                "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
-               "critic_input", "f_theta_input", "history_mask")
+               "critic_input", "f_theta_input", "history_mask", "world_frame_actions")

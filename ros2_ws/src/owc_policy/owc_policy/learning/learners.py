@@ -255,7 +255,7 @@ class OffPolicyLearner:
         bt["valid"] = history_valid(buf.get("steps", row, env), hist)
         bt["valid2"] = history_valid(buf.get("steps", nrow, env), hist)
         bt["vd"] = bt["vd2"] = None
-        if self.state_critic:  # world-frame actions for the world-frame critic
+        if self.state_critic and self.cfg.world_frame_actions:  # for the world-frame critic
             bt["vd"], bt["vd2"] = buf.get("view_dir", row, env), buf.get("view_dir", nrow, env)
         bt["act"] = critic_action(bt["th"], bt["s"], self.policy.max_dist, bt["vd"])
         if self.state_critic:

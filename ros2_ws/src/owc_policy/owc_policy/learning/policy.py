@@ -63,7 +63,8 @@ class TeamModel(nn.Module):
         elif cfg.critic_input == "state":  # centralised, asymmetric: true state + all actions
             if spec.world_state_dim < 1:
                 raise ValueError("critic_input 'state' needs EnvSpec.world_state_dim")
-            self.critic = Critic(spec.world_state_dim + a * STATE_ACTION_DIM, len(agents),
+            act_dim = STATE_ACTION_DIM if cfg.world_frame_actions else 3
+            self.critic = Critic(spec.world_state_dim + a * act_dim, len(agents),
                                  cfg.mlp_hidden, cfg.mlp_layers)
         else:  # centralised: every agent's features and action -> Q per team agent
             self.critic = Critic(a * (self.agent_dim + 3), len(agents), cfg.mlp_hidden,
