@@ -1,0 +1,67 @@
+"""results/ablation.md and results/ablation.png: the evaluation curves of training runs that
+differ in one choice at a time, side by side at equal env steps.
+
+    .venv/bin/python benchmarks/ablation_report.py LABEL=RUN_DIR [LABEL=RUN_DIR ...] \\
+        [--flags LABEL="train flags" ...]
+
+Each RUN_DIR is a runs/<name> directory of owc_policy.learning.train (its metrics.csv holds
+500-episode evaluations, ``eval_success``, every ``eval_every`` env steps). ``--flags`` records
+the train flags that made each run, so the table says how to reproduce it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+from grid_report import curve  # noqa: E402
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("runs", nargs="+", help="LABEL=RUN_DIR")
+    p.add_argument("--flags", nargs="*", default=[], help='LABEL="train flags"')
+    p.add_argument("--out", default=str(REPO / "results" / "ablation"))
+    p.add_argument("--title", default="simple_spread, MADDPG + vc, OWC, seed 0")
+    args = p.parse_args()
+    runs = [r.split("=", 1) for r in args.runs]
+    flags = dict(f.split("=", 1) for f in args.flags)
+    curves = {label: curve(Path(d)) for label, d in runs}
+    steps = sorted({s for c in curves.values() for s, _ in c})
+    lines = [f"# Ablation: {args.title}", "",
+             "Success (landmarks covered within 0.1 m at step 20, %) of 500-episode evaluations "
+             "during training (+- about 3 points), at equal env steps. Made by `"
+             + " ".join(["python", "benchmarks/ablation_report.py"] + sys.argv[1:]) + "`.", "",
+             "| run | train flags | " + " | ".join(f"{s / 1e3:.0f}K" for s in steps) + " |",
+             "|---|---|" + "---|" * len(steps)]
+    for label, _ in runs:
+        got = dict(curves[label])
+        lines.append(f"| {label} | `{flags.get(label, '')}` | "
+                     + " | ".join(f"{got[s]:.1f}" if s in got else "" for s in steps) + " |")
+    out = Path(args.out)
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, _ in runs:
+        c = curves[label]
+        ax.plot([s / 1e6 for s, _ in c], [v for _, v in c], marker=".", label=label)
+    ax.set_xlabel("env steps (M)")
+    ax.set_ylabel("landmarks covered at step 20 (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(args.title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out.with_suffix(".png"), dpi=110)
+    print("\n".join(lines))
+    print(json.dumps({label: (curves[label][-1] if curves[label] else None)
+                      for label, _ in runs}))
+
+
+if __name__ == "__main__":
+    main()
