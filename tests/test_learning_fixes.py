@@ -350,3 +350,17 @@ def test_actor_knows_which_history_slots_are_real():
         team.actor_input(x, th)
     inp = team.actor_input(x, th, history_valid(torch.tensor([0, 5]), 3))
     assert not torch.equal(inp[0], inp[1])  # same frames, different validity
+
+
+def test_cli_refuses_bad_values_with_one_line(capsys):
+    from owc_policy.learning.train import main as train_main
+    for argv, flag in ([["--steps", "-5"], "--steps"], [["--gamma", "nan"], "--gamma"],
+                       [["--batch-size", "0"], "--batch-size"]):
+        with pytest.raises(SystemExit) as e:
+            train_main(argv)
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        assert flag in err and "Traceback" not in err
+    with pytest.raises(SystemExit) as e:
+        train_main(["--help"])  # help text with a '%' in a docstring must not crash
+    assert e.value.code == 0 and "--history-mask" in capsys.readouterr().out

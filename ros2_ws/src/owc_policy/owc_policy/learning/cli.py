@@ -55,7 +55,10 @@ def parse(cls, argv=None, description: Optional[str] = None, extra=None):
         extra(p)
     ns = p.parse_args(argv)
     kw = {f.name: getattr(ns, f.name) for f in fields(cls)}
-    obj = cls(**kw)
+    try:
+        obj = cls(**kw)
+    except ValueError as e:  # a bad value: one line naming the flag, exit 2 (argparse)
+        p.error(str(e))
     if extra:
         return obj, ns
     return obj
