@@ -308,6 +308,8 @@ def test_f_with_theta_input_is_one_rule_for_every_candidate():
     x = torch.cat([torch.zeros(n, 5), bear.reshape(n, -1)], -1)
     k = torch.randint(0, k_n, (n,))
     assert torch.allclose(f(x)[torch.arange(n), k], f.at(x, k), atol=1e-5)
+    theta = ang[None].expand(n, -1)
+    assert torch.allclose(f._first(x, theta), f.first_reference(x, theta), atol=1e-5)
     # visible after turning by theta_k iff |bearing - theta_k| < 50 deg
     opt = torch.optim.Adam(f.parameters(), lr=3e-3)
     for _ in range(300):

@@ -125,10 +125,29 @@ class FNetTheta(nn.Module):
         self.mlp = MLP(hidden, n_entities, hidden, layers - 1)
 
     def _first(self, x: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
-        """x [N, D], theta [N, K'] rad -> first-layer pre-activation [N, K', H]."""
+        """x [N, D], theta [N, K'] rad -> first-layer pre-activation [N, K', H].
+
+        The bearing layer applied to the turned bearings (seen, cos(a - theta),
+        sin(a - theta)) is linear in (cos theta, sin theta): W turned = W_seen seen
+        + cos theta (W_c c + W_s s) + sin theta (W_c s - W_s c), so three [N, H] products
+        are computed once and each candidate costs two multiply-adds (``first_reference``
+        is the direct form, for the tests)."""
         hist, bear = x[:, :-self.nb], x[:, -self.nb:].reshape(x.shape[0], -1, 3)
         seen, c, s = bear[..., 0], bear[..., 1], bear[..., 2]            # [N, T*M]
+        w = self.bear.weight                                              # [H, T*M*3]
+        w_seen, w_c, w_s = w[:, 0::3], w[:, 1::3], w[:, 2::3]
+        w_th = self.theta.weight                                          # [H, 2]
+        base = self.hist(hist) + seen @ w_seen.T                          # [N, H]
+        along_cos = c @ w_c.T + s @ w_s.T + w_th[:, 0]
+        along_sin = s @ w_c.T - c @ w_s.T + w_th[:, 1]
         ct, st = torch.cos(theta)[..., None], torch.sin(theta)[..., None]  # [N, K', 1]
+        return base[:, None] + ct * along_cos[:, None] + st * along_sin[:, None]
+
+    def first_reference(self, x: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
+        """_first computed directly: the bearings turned per candidate, then the layers."""
+        hist, bear = x[:, :-self.nb], x[:, -self.nb:].reshape(x.shape[0], -1, 3)
+        seen, c, s = bear[..., 0], bear[..., 1], bear[..., 2]
+        ct, st = torch.cos(theta)[..., None], torch.sin(theta)[..., None]
         turned = torch.stack([seen[:, None].expand(-1, theta.shape[1], -1),
                               c[:, None] * ct + s[:, None] * st,          # cos(angle - theta)
                               s[:, None] * ct - c[:, None] * st], -1)     # sin(angle - theta)
