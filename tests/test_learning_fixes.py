@@ -366,3 +366,38 @@ def test_cli_refuses_bad_values_with_one_line(capsys):
     with pytest.raises(SystemExit) as e:
         train_main(["--help"])  # help text with a '%' in a docstring must not crash
     assert e.value.code == 0 and "--history-mask" in capsys.readouterr().out
+
+
+def test_straight_through_clip_keeps_a_gradient_past_the_end():
+    md = torch.tensor([0.2])
+    u = torch.tensor([[-1.5], [1.5], [0.0]], requires_grad=True)
+    _, s = squash(u, "vc", md, torch.zeros(3), straight_through=True)
+    assert s.detach().tolist() == pytest.approx([0.0, 0.2, 0.1])  # values still clipped
+    s.sum().backward()
+    assert u.grad[:, 0].tolist() == pytest.approx([0.1, 0.1, 0.1])
+    u2 = u.detach().clone().requires_grad_(True)
+    squash(u2, "vc", md, torch.zeros(3))[1].sum().backward()
+    assert u2.grad[:, 0].tolist() == pytest.approx([0.0, 0.0, 0.1])  # plain clip: dead zone
+
+
+def test_critic_geometry_is_the_post_move_layout():
+    cfg, env, pol, learner = _learner(critic_geometry=True)
+    a, e = env.n_agents, env.n_entities
+    state = torch.zeros(1, env.state_dim)
+    state[0, :2 * e] = torch.arange(2 * e, dtype=torch.float32) / 10.0
+    from owc_policy.learning.policy import critic_action
+    s = torch.tensor([[0.2, 0.0, 0.1]], requires_grad=True)
+    act = critic_action(torch.zeros(1, a), s, pol.max_dist, torch.zeros(1, a))  # heading +x
+    geo = learner._geometry(state, act).reshape(1, a, e, 3)
+    pos = state[0, :2 * e].reshape(e, 2)
+    moved0 = pos[0] + torch.tensor([0.2, 0.0])
+    assert torch.allclose(geo[0, 0, 3, :2].detach(), pos[3] - moved0, atol=1e-6)
+    assert geo[0, 0, 3, 2].item() == pytest.approx(float(torch.linalg.norm(pos[3] - moved0)),
+                                                   abs=1e-5)
+    geo[0, 2, 4, 2].backward()  # agent 2's distance to entity 4 depends on its own s only
+    assert s.grad[0, 2] != 0 and s.grad[0, 0] == 0 and s.grad[0, 1] == 0
+    assert pol.teams[0].critic.mlp.layers[0].in_features == env.state_dim + 5 * a + a * e * 3
+    _fill_episode(env, pol, learner)
+    assert math.isfinite(learner.update()["critic_loss0"])
+    with pytest.raises(ValueError, match="world_frame_actions"):
+        _learner(critic_geometry=True, world_frame_actions=False)

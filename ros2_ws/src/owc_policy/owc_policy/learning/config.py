@@ -141,6 +141,17 @@ class TrainConfig:
     and displacement, policy.critic_action) like the positions it reads, instead of the
     turn relative to the agent's own view, which Q would have to rotate by the view
     direction itself (measured in results/ablation.md)."""
+    critic_geometry: bool = False
+    """Ours, off until measured: the state critic also reads every entity's position relative
+    to each agent's position *after* its move, and that distance (learners._geometry): the
+    reward is a function of exactly these, so Q need not learn cm-precise differences of
+    raw coordinates, and its gradient in s points straight at the landmark. Issue 13 found
+    agents facing a landmark 0.1-0.3 m ahead choosing s ~ 0 (median s / d 0.01 at 600K
+    steps): they stop short, and 41 % of the landmarks end 0.1-0.2 m from an agent."""
+    straight_through: bool = False
+    """Ours, off until measured: the clip of the actor's s output passes its gradient as the
+    identity (values still clipped), so an output past -1 still learns which way Q wants it;
+    with a plain clip, 47 % of the agent-steps at 600K steps sat in the clip's dead zone."""
     action_penalty: float = 0.1
     """Ours: weight of mean(relu(|u| - 1)^2) in the actor loss. The actor's outputs u are used
     clipped to [-1, 1] (s = S (u + 1) / 2), so the gradient of Q reaches every s in [0, S] in
@@ -286,4 +297,5 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "conv_layers", "conv_filters", "conv_kernel", "conv_stride", "conv_padding",
                "mlp_layers", "mlp_hidden", "fg_layers", "fg_hidden", "lstm_hidden",
                "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
-               "critic_input", "f_theta_input", "history_mask", "world_frame_actions")
+               "critic_input", "f_theta_input", "history_mask", "world_frame_actions",
+               "critic_geometry")

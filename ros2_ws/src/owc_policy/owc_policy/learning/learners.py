@@ -210,8 +210,23 @@ class OffPolicyLearner:
         if self.cfg.algo == "ddpg":
             return torch.cat([x[:, sel], act[:, sel]], -1)            # [N, n, D+3]
         if self.state_critic:
-            return torch.cat([state, act.reshape(act.shape[0], -1)], -1)  # [N, S + A*3]
+            parts = [state, act.reshape(act.shape[0], -1)]           # [N, S + A*5]
+            if self.cfg.critic_geometry:
+                parts.append(self._geometry(state, act))
+            return torch.cat(parts, -1)
         return torch.cat([x, act], -1).reshape(x.shape[0], -1)         # [N, A*(D+3)]
+
+    def _geometry(self, state: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """[N, A*E*3]: every entity's position relative to each agent's position after its
+        move (world frame, m) and that distance, from the true state and the world-frame
+        displacements of ``act`` (TrainConfig.critic_geometry). Differentiable in s, so the
+        actor's gradient says directly how far to go."""
+        a, e = self.spec.n_agents, self.spec.n_entities
+        pos = state[:, :2 * e].reshape(-1, e, 2)                         # [N, E, 2] m
+        disp = act[..., 3:5] * self.policy.max_dist[:, None]            # [N, A, 2] m
+        rel = pos[:, None] - (pos[:, :a] + disp)[:, :, None]            # [N, A, E, 2]
+        dist = torch.sqrt((rel * rel).sum(-1, keepdim=True) + 1e-8)
+        return torch.cat([rel, dist], -1).reshape(state.shape[0], -1)
 
     def _q(self, team: TeamModel, critic_in: torch.Tensor) -> torch.Tensor:
         q = team.critic(critic_in)
@@ -280,7 +295,7 @@ class OffPolicyLearner:
         with self._amp():
             u2 = self._smooth(tt.actor(tt.actor_input(x2[:, sel], th_next,
                                                       bt["valid2"])).float())
-        tr2, sd2 = squash(u2, team.method, md[sel], th_next)
+        tr2, sd2 = squash(u2, team.method, md[sel], th_next)  # no grad here
         vd2 = bt["vd2"]
         act2 = critic_action(bt["th2"], bt["s2"], md, vd2).clone()
         act2[:, sel] = critic_action(tr2, sd2, md[sel], None if vd2 is None else vd2[:, sel])
@@ -328,7 +343,8 @@ class OffPolicyLearner:
         th_own, vd = bt["th"][:, sel], bt["vd"]
         with self._amp():
             pre = team.actor(team.actor_input(xa[:, sel], th_own, bt["valid"])).float()
-        tr, sd = squash(pre, team.method, md[sel], th_own)
+        tr, sd = squash(pre, team.method, md[sel], th_own,
+                        straight_through=self.cfg.straight_through)
         act_pi = bt["act"].clone()
         act_pi[:, sel] = critic_action(tr, sd, md[sel], None if vd is None else vd[:, sel])
         qa = self._q(team, self._critic_in(xa, bt["ws"], act_pi, sel))

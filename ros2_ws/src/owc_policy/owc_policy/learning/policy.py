@@ -63,8 +63,11 @@ class TeamModel(nn.Module):
         elif cfg.critic_input == "state":  # centralised, asymmetric: true state + all actions
             if spec.world_state_dim < 1:
                 raise ValueError("critic_input 'state' needs EnvSpec.world_state_dim")
+            if cfg.critic_geometry and not cfg.world_frame_actions:
+                raise ValueError("critic_geometry needs world_frame_actions (displacements)")
             act_dim = STATE_ACTION_DIM if cfg.world_frame_actions else 3
-            self.critic = Critic(spec.world_state_dim + a * act_dim, len(agents),
+            geo = a * (spec.world_state_dim - 2 * a) // 2 * 3 if cfg.critic_geometry else 0
+            self.critic = Critic(spec.world_state_dim + a * act_dim + geo, len(agents),
                                  cfg.mlp_hidden, cfg.mlp_layers)
         else:  # centralised: every agent's features and action -> Q per team agent
             self.critic = Critic(a * (self.agent_dim + 3), len(agents), cfg.mlp_hidden,
@@ -136,15 +139,21 @@ def history_valid(steps: torch.Tensor, history: int) -> torch.Tensor:
 
 
 def squash(u: torch.Tensor, method: str, max_dist: torch.Tensor,
-           theta_rel: Optional[torch.Tensor] = None) -> Tuple[torch.Tensor, torch.Tensor]:
+           theta_rel: Optional[torch.Tensor] = None, straight_through: bool = False
+           ) -> Tuple[torch.Tensor, torch.Tensor]:
     """Actor output u (linear, noise added; [-1, 1] is the used range) -> (theta_rel rad, s m).
-    vc: u = (s,); base: u = (theta, s), theta_rel = wrap(pi u) (periodic, slope pi)."""
+    vc: u = (s,); base: u = (theta, s), theta_rel = wrap(pi u) (periodic, slope pi).
+    straight_through: the clip passes its gradient as if it were the identity (values are
+    clipped all the same), so an output past an end still learns which way Q wants it."""
     if method == "vc":
         s_unit = u[..., 0]
     else:
         theta_rel = wrap(math.pi * u[..., 0])
         s_unit = u[..., 1]
-    s = max_dist * (s_unit.clamp(-1, 1) + 1) / 2
+    clipped = s_unit.clamp(-1, 1)
+    if straight_through:
+        clipped = s_unit + (clipped - s_unit).detach()
+    s = max_dist * (clipped + 1) / 2
     return theta_rel, s
 
 
