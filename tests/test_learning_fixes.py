@@ -334,7 +334,7 @@ def test_actor_knows_which_history_slots_are_real():
     from owc_policy.learning.policy import history_valid
     assert history_valid(torch.tensor([0, 1, 2, 7]), 3).tolist() == [
         [0, 0, 1], [0, 1, 1], [1, 1, 1], [1, 1, 1]]
-    cfg, env, pol, learner = _learner(num_envs=2)
+    cfg, env, pol, learner = _learner(num_envs=2, history_mask=True)
     obs = env.reset()
     pol.reset()
     steps = []
@@ -381,7 +381,8 @@ def test_straight_through_clip_keeps_a_gradient_past_the_end():
 
 
 def test_critic_geometry_is_the_post_move_layout():
-    cfg, env, pol, learner = _learner(critic_geometry=True)
+    cfg, env, pol, learner = _learner(critic_geometry=True, f_theta_input=True,
+                                      history_mask=True)  # every option together
     a, e = env.n_agents, env.n_entities
     state = torch.zeros(1, env.state_dim)
     state[0, :2 * e] = torch.arange(2 * e, dtype=torch.float32) / 10.0

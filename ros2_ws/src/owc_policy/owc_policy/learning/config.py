@@ -169,13 +169,14 @@ class TrainConfig:
     """Ours: run the conv encoder and the actor of the off-policy update under bf16 autocast
     (weights, critic, targets, losses and Adam stay float32). ~2x on those passes on a CPU
     with AMX (benchmarks/update_cost.py); off by default until measured on learning."""
-    history_mask: bool = True
-    """Ours: the actor also reads which of the T history slots hold observations of this
-    episode (1) and which are copies of the reset frame (0): Policy counts its act calls
-    since reset(). Without it, 'I have not moved for two steps' (parked on a landmark, which
-    is out of sight from inside its disc) reads the same as the first step of an episode,
-    whose history is T copies; issue 13 measured agents leaving the landmark they stood on
-    on 40-78 % of their steps there."""
+    history_mask: bool = False
+    """Ours, off (measured, see ``f_theta_input``): the actor also reads which of the T
+    history slots hold observations of this episode (1) and which are copies of the reset
+    frame (0); Policy counts its act calls since reset(). The idea: 'I have not moved for
+    two steps' (parked on a landmark, out of sight from inside its disc) reads the same as
+    an episode's first step, whose history is T copies. With it, agents left the landmark
+    they stood on less often (19 vs 40 % of their steps there) but idled far from every
+    landmark on 56 % of their steps."""
     n_step: int = 1
     """Critic targets from n-step returns (G + gamma^k Q', k <= n, cut at the episode's end;
     replay.py ``n_step``): reward reaches the value n times faster, at the price of a bias
@@ -213,13 +214,15 @@ class TrainConfig:
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
     not leak into the target)."""
-    f_theta_input: bool = True
-    """Ours: f takes theta as an input, f(history, theta) as eq. 2 writes it, one network for
-    all candidates with the own-scan bearings turned into each candidate's frame
-    (networks.FNetTheta). False: one output block per candidate (FNet), which must learn the
-    same geometry 36 times from the ~1/36 of the data each block gets: issue 13 measured
-    its per-candidate landmark visibility right 79 % of the time at 200K steps, where
-    always predicting 'not visible' is right 72 %."""
+    f_theta_input: bool = False
+    """Ours, off (measured): f takes theta as an input, f(history, theta) as eq. 2 writes it,
+    one network for all candidates with the own-scan bearings turned into each candidate's
+    frame (networks.FNetTheta), instead of one output block per candidate (FNet, which
+    learns the same geometry 36 times: its per-candidate landmark visibility was right 79 %
+    of the time at 200K steps, 'never visible' scores 72 %). It evaluates f 36 times per
+    agent when acting (training 550 -> 400 env steps/s here), and together with
+    ``history_mask`` the run peaked at 42.6 % (300K) and fell to 23 % at 700K, where the
+    run without both rose to 47 % (results/ablation.md); the two were not separated."""
     fg_batch_size: int = 128
     """Ours: transitions per f / g update (one f and one g step per actor-critic update); f and
     g see no pixels, so this is cheap."""
