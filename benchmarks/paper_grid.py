@@ -128,7 +128,7 @@ def main() -> None:
     p.add_argument("--report", action="store_true", help="only rebuild the outputs")
     p.add_argument("--command", default=None, help="command line to record in table1.md")
     args = p.parse_args()
-    command = args.command or "python benchmarks/paper_grid.py " + " ".join(sys.argv[1:])
+    command = args.command or "python benchmarks/paper_grid.py " + shlex.join(sys.argv[1:])
     pick = "all" if args.only == "main" else args.only
     jobs = [(c, s) for s in args.seeds for c in cells(pick)
             if (args.only != "main" or is_main(c)) and c["comm"] in args.comms
