@@ -109,7 +109,7 @@ def test_actor_penalty_pulls_outputs_back_into_range():
 
 
 def test_state_critic_reads_the_true_state():
-    cfg, env, pol, learner = _learner()
+    cfg, env, pol, learner = _learner(critic_geometry=False)  # geometry: its own test
     assert learner.state_critic
     env.reset()
     st = env.state()

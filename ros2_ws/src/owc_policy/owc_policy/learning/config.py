@@ -141,17 +141,20 @@ class TrainConfig:
     and displacement, policy.critic_action) like the positions it reads, instead of the
     turn relative to the agent's own view, which Q would have to rotate by the view
     direction itself (measured in results/ablation.md)."""
-    critic_geometry: bool = False
-    """Ours, off until measured: the state critic also reads every entity's position relative
-    to each agent's position *after* its move, and that distance (learners._geometry): the
-    reward is a function of exactly these, so Q need not learn cm-precise differences of
-    raw coordinates, and its gradient in s points straight at the landmark. Issue 13 found
-    agents facing a landmark 0.1-0.3 m ahead choosing s ~ 0 (median s / d 0.01 at 600K
-    steps): they stop short, and 41 % of the landmarks end 0.1-0.2 m from an agent."""
-    straight_through: bool = False
-    """Ours, off until measured: the clip of the actor's s output passes its gradient as the
-    identity (values still clipped), so an output past -1 still learns which way Q wants it;
-    with a plain clip, 47 % of the agent-steps at 600K steps sat in the clip's dead zone."""
+    critic_geometry: bool = True
+    """Ours: the state critic also reads every entity's position relative to each agent's
+    position *after* its move, and that distance (learners._geometry): the reward is a
+    function of exactly these, so Q need not learn cm-precise differences of raw coordinates,
+    and its gradient in s points straight at the landmark. Issue 13 had found agents facing
+    a landmark 0.1-0.3 m ahead stopping short (median s / d 0.69 at 1.8M steps). Measured
+    with ``straight_through`` (OWC + vc, seed 0, results/ablation.md): 34.9 / 52.7 / 67.1 /
+    63.7 % at 100-400K env steps, where the run without both had 14.7 / 21.1 / 26.4 / 35.1 %
+    and reached 64.3 % only at 1.8M. The shipped checkpoints were trained without it."""
+    straight_through: bool = True
+    """Ours: the clip of the actor's s output passes its gradient as the identity (values
+    still clipped), so an output past -1 still learns which way Q wants it; with a plain
+    clip, 26 % of the agent-steps of the 1.8M-step run sat in the clip's dead zone. Measured
+    together with ``critic_geometry`` (see there)."""
     action_penalty: float = 0.1
     """Ours: weight of mean(relu(|u| - 1)^2) in the actor loss. The actor's outputs u are used
     clipped to [-1, 1] (s = S (u + 1) / 2), so the gradient of Q reaches every s in [0, S] in
