@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 
@@ -34,7 +35,7 @@ def main() -> None:
     lines = [f"# Ablation: {args.title}", "",
              "Success (landmarks covered within 0.1 m at step 20, %) of 500-episode evaluations "
              "during training (+- about 3 points), at equal env steps. Made by `"
-             + " ".join(["python", "benchmarks/ablation_report.py"] + sys.argv[1:]) + "`.", "",
+             + shlex.join(["python", "benchmarks/ablation_report.py"] + sys.argv[1:]) + "`.", "",
              "| run | train flags | " + " | ".join(f"{s / 1e3:.0f}K" for s in steps) + " |",
              "|---|---|" + "---|" * len(steps)]
     for label, _ in runs:
