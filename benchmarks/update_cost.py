@@ -36,7 +36,7 @@ def filled_learner(cfg: TrainConfig, episodes: int = 3):
     from owc_sim.core import make_env
     from owc_policy.learning.evaluate import env_config
     from owc_policy.learning.features import EnvSpec
-    from owc_policy.learning.learners import make_learner
+    from owc_policy.learning.learners import make_learner, record_step
     from owc_policy.learning.policy import Policy
     env = make_env(env_config(cfg, cfg.num_envs, 0))
     env.parallel = False
@@ -51,10 +51,7 @@ def filled_learner(cfg: TrainConfig, episodes: int = 3):
             a, info = pol.act(obs, deterministic=False, vc_random_prob=1.0, return_info=True)
             nxt, r, d, _ = env.step(a)
             nstate = env.state()
-            lrn.record(obs, info, r, prev, d, state)
-            if d.all():
-                _, fin = pol.act(nxt, deterministic=True, return_info=True)
-                lrn.record(nxt, fin, torch.zeros_like(r), r, d, nstate, final=True)
+            record_step(lrn, pol, obs, info, r, prev, d, state, nxt, nstate)
             obs, state, prev = nxt, nstate, r
     return env, pol, lrn, obs
 

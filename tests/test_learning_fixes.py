@@ -9,7 +9,7 @@ import torch
 
 from owc_policy.learning.config import TrainConfig
 from owc_policy.learning.features import EnvSpec
-from owc_policy.learning.learners import OffPolicyLearner
+from owc_policy.learning.learners import OffPolicyLearner, record_step
 from owc_policy.learning.policy import Policy, squash
 from owc_policy.learning.replay import ReplayBuffer
 from owc_policy.learning.train import train
@@ -36,10 +36,8 @@ def _fill_episode(env, pol, learner):
         act, info = pol.act(obs, deterministic=False, return_info=True)
         nobs, r, done, _ = env.step(act)
         nstate = env.state()
-        learner.record(obs, info, r, prev, done, state)
+        record_step(learner, pol, obs, info, r, prev, done, state, nobs, nstate)
         if done.all():
-            _, fin = pol.act(nobs, deterministic=True, return_info=True)
-            learner.record(nobs, fin, torch.zeros_like(r), r, done, nstate, final=True)
             last_pos = nobs.pos.clone()
         obs, state, prev = nobs, nstate, r
     return last_pos
@@ -291,6 +289,19 @@ def test_state_critic_gets_world_frame_displacements():
     assert rel.shape == (1, 3)  # the features critics keep the agent's own frame
 
 
+def _first_direct(f, x, theta):
+    """FNetTheta's first layer computed directly: bearings turned per candidate, then the
+    layers (what its three-product form must equal)."""
+    hist, bear = x[:, :-f.nb], x[:, -f.nb:].reshape(x.shape[0], -1, 3)
+    seen, c, s = bear[..., 0], bear[..., 1], bear[..., 2]
+    ct, st = torch.cos(theta)[..., None], torch.sin(theta)[..., None]
+    turned = torch.stack([seen[:, None].expand(-1, theta.shape[1], -1),
+                          c[:, None] * ct + s[:, None] * st, s[:, None] * ct - c[:, None] * st],
+                         -1).reshape(*theta.shape, -1)
+    return (f.hist(hist)[:, None] + f.bear(turned)
+            + f.theta(torch.stack([ct[..., 0], st[..., 0]], -1)))
+
+
 def test_f_with_theta_input_is_one_rule_for_every_candidate():
     """FNetTheta: all-candidate logits equal the per-candidate ones, and it learns 'visible
     after the turn' for all 36 candidates from one taken candidate per sample."""
@@ -309,7 +320,7 @@ def test_f_with_theta_input_is_one_rule_for_every_candidate():
     k = torch.randint(0, k_n, (n,))
     assert torch.allclose(f(x)[torch.arange(n), k], f.at(x, k), atol=1e-5)
     theta = ang[None].expand(n, -1)
-    assert torch.allclose(f._first(x, theta), f.first_reference(x, theta), atol=1e-5)
+    assert torch.allclose(f._first(x, theta), _first_direct(f, x, theta), atol=1e-5)
     # visible after turning by theta_k iff |bearing - theta_k| < 50 deg
     opt = torch.optim.Adam(f.parameters(), lr=3e-3)
     for _ in range(300):

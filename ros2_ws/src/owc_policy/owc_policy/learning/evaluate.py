@@ -96,8 +96,9 @@ def evaluate(policy: Policy, cfg: TrainConfig, episodes: int = 10_000, batch_siz
 
 def landmark_distances(env) -> torch.Tensor:
     """simple_spread: [B, L] m, each landmark's distance to the nearest agent centre."""
+    from owc_sim.core.scenarios import SimpleSpread
     pos, a = env.world.pos, env.n_agents
-    return torch.cdist(pos[:, a:], pos[:, :a]).min(-1).values
+    return SimpleSpread.landmark_min_dists(pos[:, :a], pos[:, a:])
 
 
 @dataclass

@@ -107,21 +107,28 @@ def g_history(state: torch.Tensor, comm: torch.Tensor, agents: Sequence[int], hi
     return torch.cat([state, c.reshape(b, a_obs, -1)], -1)
 
 
-def scan_bearings(scans: torch.Tensor, palette: torch.Tensor, fov: float) -> torch.Tensor:
-    """Where in its own scans each entity is: [B, A', T*M*3] = per history step and entity
-    (seen, cos, sin of the mean pixel angle relative to that step's view direction).
-    Pixel k looks along d + fov/2 - (k + 0.5) fov / W (ARCHITECTURE.md). Colours are
-    compared as uint8 codes, as ``owc_sim.core.topology_from_scan`` does."""
-    b, a, t, w, _ = scans.shape
+def entity_pixels(scans: torch.Tensor, palette: torch.Tensor, fov: float):
+    """Each entity's pixels in scans [..., W, 3]: (count [..., M], mean pixel angle [..., M]
+    rad from the view direction, 0 where unseen). Pixel k looks along d + fov/2 - (k + 0.5)
+    fov / W (ARCHITECTURE.md). Colours are compared as uint8 codes, as
+    ``owc_sim.core.topology_from_scan`` does."""
+    w = scans.shape[-2]
     s8 = torch.round(scans * 255).to(torch.int64)
     p8 = torch.round(palette * 255).to(torch.int64)
-    code_s = (s8[..., 0] * 256 + s8[..., 1]) * 256 + s8[..., 2]          # [B, A, T, W]
+    code_s = (s8[..., 0] * 256 + s8[..., 1]) * 256 + s8[..., 2]          # [..., W]
     code_p = (p8[:, 0] * 256 + p8[:, 1]) * 256 + p8[:, 2]                # [M]
-    hit = (code_s[..., None] == code_p).float()                          # [B, A, T, W, M]
+    hit = (code_s[..., None] == code_p).float()                          # [..., W, M]
     k = torch.arange(w, dtype=torch.float32, device=scans.device)
     off = fov / 2 - (k + 0.5) * (fov / w)                                # [W] rad
-    n = hit.sum(-2)                                                      # [B, A, T, M]
+    n = hit.sum(-2)                                                      # [..., M]
+    return n, (hit * off[:, None]).sum(-2) / n.clamp_min(1.0)
+
+
+def scan_bearings(scans: torch.Tensor, palette: torch.Tensor, fov: float) -> torch.Tensor:
+    """Where in its own scans each entity is: [B, A', T*M*3] = per history step and entity
+    (seen, cos, sin of the mean pixel angle relative to that step's view direction)."""
+    b, a = scans.shape[:2]
+    n, ang = entity_pixels(scans, palette, fov)                          # [B, A, T, M]
     seen = (n > 0).float()
-    ang = (hit * off[:, None]).sum(-2) / n.clamp_min(1.0)
     out = torch.stack([seen, torch.cos(ang) * seen, torch.sin(ang) * seen], -1)
     return out.reshape(b, a, -1)

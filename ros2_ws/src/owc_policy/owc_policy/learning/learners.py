@@ -29,6 +29,9 @@ from typing import Dict, List, Optional
 import torch
 from torch import nn
 
+from owc_sim.core.env import state_positions
+from owc_sim.core.scenarios import SimpleSpread
+
 from .config import TrainConfig
 from .features import EnvSpec, g_history, obs_vectors
 from .policy import Policy, TeamModel, critic_action, history_valid, squash
@@ -59,6 +62,29 @@ def _scale_lr(opts: Dict[int, torch.optim.Optimizer], lr: float) -> None:
     for opt in opts.values():
         for group in opt.param_groups:
             group["lr"] = lr
+
+
+def _add_row(buf: ReplayBuffer, obs, act_info: dict, reward, prev_reward, done, state,
+             final: bool, **extra) -> None:
+    """One replay row of what every learner stores (plus its own ``extra`` fields)."""
+    if state is not None:
+        extra["state"] = state
+    buf.add(obs, act_info["theta_rel"], act_info["s"], act_info["bins"], reward, prev_reward,
+            done, final=final, bins_greedy=act_info["bins_greedy"], steps=act_info["steps"],
+            **extra)
+
+
+def record_step(learner, policy: Policy, obs, act_info: dict, reward, prev_reward, done,
+                state, next_obs, next_state) -> None:
+    """Store one batched env step: the transition, and after an episode's last step (a
+    time-limit truncation) the true next observation as a final row, with the policy's
+    greedy choice at it for the critic target (replay.py). train.py's loop and the tests
+    record through this."""
+    learner.record(obs, act_info, reward, prev_reward, done, state)
+    if bool(done.any()):
+        _, fin = policy.act(next_obs, deterministic=True, return_info=True)
+        learner.record(next_obs, fin, torch.zeros_like(reward), reward, done, next_state,
+                       final=True)
 
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -97,11 +123,10 @@ class FGTrainer:
             s_next = o2.self_topology[:, sel].reshape(-1, self.spec.n_entities)
             b = bins[:, sel].reshape(-1)
             # every sampled row has its true next row (final rows, replay.py)
-            mask = torch.ones(b.shape[0], dtype=torch.bool)
-            lf = f_loss(team.f, hist, b.clamp_min(0), s_next, mask & (b >= 0))
+            lf = f_loss(team.f, hist, b.clamp_min(0), s_next, b >= 0)
             gain, known = self.reward_gain(buf, row, env, nrow, r, pr)
             y = (gain[:, sel] > self.cfg.delta_r).reshape(-1)
-            gmask = mask & known[:, sel].reshape(-1)
+            gmask = known[:, sel].reshape(-1)
             lg = g_loss(team.g, hist_g, s_next, y, gmask)
             opt.zero_grad()
             (lf + lg).backward()
@@ -121,10 +146,9 @@ class FGTrainer:
         if self.cfg.g_label == "team" or self.cfg.task != "simple_spread":
             gain = r - pr
             return gain, torch.isfinite(gain)
-        from owc_sim.core.scenarios import SimpleSpread
         a, e = self.spec.n_agents, self.spec.n_entities
-        pos = buf.get("state", row, env)[:, :2 * e].reshape(-1, e, 2)
-        pos2 = buf.get("state", nrow, env)[:, :2 * e].reshape(-1, e, 2)
+        pos = state_positions(buf.get("state", row, env), e)
+        pos2 = state_positions(buf.get("state", nrow, env), e)
         lm, new, old = pos2[:, a:], pos2[:, :a], pos[:, :a]
         cf = new[:, None].repeat(1, a, 1, 1)                            # [N, A(i), A, 2]
         idx = torch.arange(a)
@@ -188,10 +212,8 @@ class OffPolicyLearner:
         """One batched transition (or, final=True, the true next observation after an
         episode's last step: a next state only, see replay.py). state [B, S]: the true world
         state of obs (BatchedEnv.state(); for the state critic)."""
-        extra = {"state": state} if state is not None else {}
-        self.buffer.add(obs, act_info["theta_rel"], act_info["s"], act_info["bins"], reward,
-                        prev_reward, done, rnn=act_info.get("rnn_in"), final=final,
-                        bins_greedy=act_info["bins_greedy"], steps=act_info["steps"], **extra)
+        _add_row(self.buffer, obs, act_info, reward, prev_reward, done, state, final,
+                 rnn=act_info.get("rnn_in"))
 
     def ready(self) -> bool:
         return self.buffer.size * self.cfg.num_envs >= min(self.cfg.learning_starts,
@@ -221,8 +243,8 @@ class OffPolicyLearner:
         move (world frame, m) and that distance, from the true state and the world-frame
         displacements of ``act`` (TrainConfig.critic_geometry). Differentiable in s, so the
         actor's gradient says directly how far to go."""
-        a, e = self.spec.n_agents, self.spec.n_entities
-        pos = state[:, :2 * e].reshape(-1, e, 2)                         # [N, E, 2] m
+        a = self.spec.n_agents
+        pos = state_positions(state, self.spec.n_entities)              # [N, E, 2] m
         disp = act[..., 3:5] * self.policy.max_dist[:, None]            # [N, A, 2] m
         rel = pos[:, None] - (pos[:, :a] + disp)[:, :, None]            # [N, A, E, 2]
         dist = torch.sqrt((rel * rel).sum(-1, keepdim=True) + 1e-8)
@@ -282,9 +304,10 @@ class OffPolicyLearner:
 
     @torch.no_grad()
     def td_target(self, ti: int, bt: dict) -> torch.Tensor:
-        """y [N, n] = r + gamma Q'(s', a') (n-step: G + gamma^k Q'(s_k, a_k)). No transition of these tasks is terminal: every
-        episode ends by its time limit and its last step bootstraps from the true next
-        observation (replay.py's final rows), so nothing is masked here."""
+        """y [N, n] = r + gamma Q'(s', a') (n-step: G + gamma^k Q'(s_k, a_k)). No transition of
+        these tasks is terminal: every episode ends by its time limit and its last step
+        bootstraps from the true next observation (replay.py's final rows), so nothing is
+        masked here."""
         team, tt = self.policy.teams[ti], self.target.teams[ti]
         sel, md = team.agents, self.policy.max_dist
         rnn2 = self._rnn(ti, bt["nrow"], bt["env"]) if team.lstm is not None else None
@@ -392,11 +415,8 @@ class PPOLearner:
                final: bool = False) -> None:
         """A transition, or (final) the observation after the episode's time limit, whose
         value V(s_T) bootstraps the last step (a truncation, not a terminal state)."""
-        self.buffer.add(obs, act_info["theta_rel"], act_info["s"], act_info["bins"], reward,
-                        prev_reward, done, u=act_info["u"], logp=act_info["logp"],
-                        value=act_info["value"], final=final,
-                        bins_greedy=act_info["bins_greedy"], steps=act_info["steps"],
-                        **({"state": state} if state is not None else {}))
+        _add_row(self.buffer, obs, act_info, reward, prev_reward, done, state, final,
+                 u=act_info["u"], logp=act_info["logp"], value=act_info["value"])
         if final:
             self._last_done = True
         else:

@@ -100,6 +100,11 @@ class FNet(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.mlp(x).reshape(*x.shape[:-1], self.k, self.m)
 
+    def at(self, x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+        """Logits [N, M] at one candidate index per row (training: the taken one)."""
+        logits = self(x)                                                # [N, K, M]
+        return logits.gather(1, k[:, None, None].expand(-1, 1, self.m))[:, 0]
+
 
 class FNetTheta(nn.Module):
     """f(history, theta) with theta an input (eq. 2 as written), shared by all candidates.
@@ -130,8 +135,7 @@ class FNetTheta(nn.Module):
         The bearing layer applied to the turned bearings (seen, cos(a - theta),
         sin(a - theta)) is linear in (cos theta, sin theta): W turned = W_seen seen
         + cos theta (W_c c + W_s s) + sin theta (W_c s - W_s c), so three [N, H] products
-        are computed once and each candidate costs two multiply-adds (``first_reference``
-        is the direct form, for the tests)."""
+        are computed once and each candidate costs two multiply-adds."""
         hist, bear = x[:, :-self.nb], x[:, -self.nb:].reshape(x.shape[0], -1, 3)
         seen, c, s = bear[..., 0], bear[..., 1], bear[..., 2]            # [N, T*M]
         w = self.bear.weight                                              # [H, T*M*3]
@@ -142,18 +146,6 @@ class FNetTheta(nn.Module):
         along_sin = s @ w_c.T - c @ w_s.T + w_th[:, 1]
         ct, st = torch.cos(theta)[..., None], torch.sin(theta)[..., None]  # [N, K', 1]
         return base[:, None] + ct * along_cos[:, None] + st * along_sin[:, None]
-
-    def first_reference(self, x: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
-        """_first computed directly: the bearings turned per candidate, then the layers."""
-        hist, bear = x[:, :-self.nb], x[:, -self.nb:].reshape(x.shape[0], -1, 3)
-        seen, c, s = bear[..., 0], bear[..., 1], bear[..., 2]
-        ct, st = torch.cos(theta)[..., None], torch.sin(theta)[..., None]
-        turned = torch.stack([seen[:, None].expand(-1, theta.shape[1], -1),
-                              c[:, None] * ct + s[:, None] * st,          # cos(angle - theta)
-                              s[:, None] * ct - c[:, None] * st], -1)     # sin(angle - theta)
-        turned = turned.reshape(*theta.shape, -1)
-        return (self.hist(hist)[:, None] + self.bear(turned)
-                + self.theta(torch.stack([ct[..., 0], st[..., 0]], -1)))
 
     def _rest(self, first: torch.Tensor) -> torch.Tensor:
         h = first

@@ -66,7 +66,7 @@ class TeamModel(nn.Module):
             if cfg.critic_geometry and not cfg.world_frame_actions:
                 raise ValueError("critic_geometry needs world_frame_actions (displacements)")
             act_dim = STATE_ACTION_DIM if cfg.world_frame_actions else 3
-            geo = a * (spec.world_state_dim - 2 * a) // 2 * 3 if cfg.critic_geometry else 0
+            geo = a * m * 3 if cfg.critic_geometry else 0  # learners._geometry
             self.critic = Critic(spec.world_state_dim + a * act_dim + geo, len(agents),
                                  cfg.mlp_hidden, cfg.mlp_layers)
         else:  # centralised: every agent's features and action -> Q per team agent

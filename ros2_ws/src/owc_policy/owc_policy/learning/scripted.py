@@ -10,8 +10,9 @@ paper's numbers at all (a ceiling check for the learners). Per agent, each step:
    and is closer to it than the agent itself.
 3. Target = the nearest visible landmark not taken: turn to it and move min(S, d) onto it;
    an agent that moved the whole remaining distance is *parked* (one bit of memory) and
-   stays, unless it then sees a free landmark within 0.3 m (it was pushed off: go back). With no target: turn by about one FOV (s = 0) to look elsewhere; after a full
-   turn without a target, also move S straight ahead.
+   stays, unless it then sees a free landmark within 0.3 m (it was pushed off: go back).
+   With no target: turn by about one FOV (s = 0) to look elsewhere; after a full turn
+   without a target, also move S straight ahead.
 
 It acts through the same ``act(obs) / reset()`` interface as ``Policy``, so
 ``evaluate(scripted, cfg, ...)`` scores it exactly like a checkpoint.
@@ -23,6 +24,7 @@ from typing import List, Sequence
 
 import torch
 
+from .features import entity_pixels
 from .policy import wrap
 
 
@@ -32,8 +34,7 @@ class ScriptedSpread:
     def __init__(self, palette: Sequence[Sequence[float]], entity_names: List[str],
                  n_agents: int, fov_deg: float, max_distance: float,
                  landmark_radius: float) -> None:
-        pal = torch.as_tensor(palette, dtype=torch.float32)
-        self.code = _codes(pal)                                  # [M] uint8 colour codes
+        self.palette = torch.as_tensor(palette, dtype=torch.float32)  # [M, 3]
         self.landmarks = [k for k, n in enumerate(entity_names) if n.startswith("landmark")]
         self.n_agents = n_agents
         self.fov = math.radians(fov_deg)
@@ -50,18 +51,10 @@ class ScriptedSpread:
 
     def _landmarks_in_scan(self, scan: torch.Tensor):
         """scan [B, A, W, 3] -> seen [B, A, L] bool, bearing [B, A, L] rad, dist [B, A, L] m."""
-        w = scan.shape[-2]
-        code = _codes(scan)                                      # [B, A, W]
-        lm = self.code[self.landmarks]                           # [L]
-        hit = (code[..., None] == lm).float()                    # [B, A, W, L]
-        k = torch.arange(w, dtype=torch.float32)
-        off = self.fov / 2 - (k + 0.5) * (self.fov / w)          # [W] rad
-        n = hit.sum(-2)                                          # [B, A, L]
-        seen = n > 0
-        bearing = (hit * off[:, None]).sum(-2) / n.clamp_min(1.0)
-        width = (n * self.fov / w).clamp(max=math.pi - 1e-3)
+        n, bearing = entity_pixels(scan, self.palette[self.landmarks], self.fov)
+        width = (n * self.fov / scan.shape[-2]).clamp(max=math.pi - 1e-3)
         dist = self.r / torch.sin(width / 2).clamp_min(1e-6)
-        return seen, bearing, dist
+        return n > 0, bearing, dist
 
     @torch.no_grad()
     def act(self, obs, deterministic: bool = True, **_) -> torch.Tensor:
@@ -102,12 +95,6 @@ class ScriptedSpread:
         self.parked = self.parked | arrive
         self.turns = torch.where(has, torch.zeros_like(self.turns), self.turns + 1)
         return torch.stack([wrap(obs.view_dir + theta_rel), s], -1)
-
-
-def _codes(rgb: torch.Tensor) -> torch.Tensor:
-    """[..., 3] RGB in [0, 1] -> integer colour code (as owc_sim.core.topology_from_scan)."""
-    q = torch.round(rgb * 255).to(torch.int64)
-    return (q[..., 0] * 256 + q[..., 1]) * 256 + q[..., 2]
 
 
 def make_scripted(cfg, env) -> ScriptedSpread:

@@ -29,17 +29,18 @@ from . import checkpoint as ckpt
 from .config import TrainConfig
 from .evaluate import env_config, evaluate
 from .features import EnvSpec
-from .learners import make_learner
+from .learners import make_learner, record_step
 from .policy import Policy, wrap
 from .tb import ScalarWriter
 
 
-N_FIXED_COLS = 9  # log_columns' columns before the per-team losses
+# metrics.csv columns before the per-team losses
+FIXED_COLS = ("env_steps", "episodes", "wall_s", "steps_per_s", "ep_return", "success",
+              "noise", "eval_success", "eval_success_r02")
 
 
 def log_columns(cfg: TrainConfig, n_teams: int) -> List[str]:
-    cols = ["env_steps", "episodes", "wall_s", "steps_per_s", "ep_return", "success", "noise",
-            "eval_success", "eval_success_r02"]
+    cols = list(FIXED_COLS)
     for ti in range(n_teams):
         keys = ["policy_loss", "value_loss"] if cfg.algo == "marl_trans" else \
             ["critic_loss", "actor_loss", "q"]
@@ -132,13 +133,8 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
             action = torch.stack([wrap(obs.view_dir + info["theta_rel"]), info["s"]], -1)
         next_obs, reward, done, env_info = env.step(action)
         next_state = env.state()
-        learner.record(obs, info, reward, prev_reward, done, state)
-        if bool(done.any()):
-            # The time limit truncates: the true next observation is stored as a next state
-            # only (replay.py), with the policy's greedy choice at it for the critic target.
-            _, fin = policy.act(next_obs, deterministic=True, return_info=True)
-            learner.record(next_obs, fin, torch.zeros_like(reward), reward, done, next_state,
-                           final=True)
+        record_step(learner, policy, obs, info, reward, prev_reward, done, state, next_obs,
+                    next_state)
         prev_reward = reward
         env_steps += b
         iteration += 1
@@ -174,7 +170,7 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
                 policy.rnn, policy.steps = rnn, steps
                 row["eval_success"] = round(ev["success_rate"], 3)
                 row["eval_success_r02"] = round(ev.get("success_r02", float("nan")), 3)
-            for c in cols[N_FIXED_COLS:]:
+            for c in cols[len(FIXED_COLS):]:
                 row[c] = _mean(losses.get(c, []))
             writer.writerow(row)
             fh.flush()

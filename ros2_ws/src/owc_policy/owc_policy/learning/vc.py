@@ -42,12 +42,7 @@ def f_loss(f: FNet, hist: torch.Tensor, bins: torch.Tensor, s_next: torch.Tensor
            mask: torch.Tensor) -> torch.Tensor:
     """Eq. 3: MSE between S^{t+1} and S-hat^{t+1} = sigmoid(f(hist, theta_taken)).
     hist [N, D], bins [N] long, s_next [N, M] in {0, 1}, mask [N] bool."""
-    if hasattr(f, "at"):                                               # FNetTheta
-        pred = torch.sigmoid(f.at(hist, bins))                         # [N, M]
-    else:
-        logits = f(hist)                                               # [N, K, M]
-        pred = torch.sigmoid(logits.gather(1, bins[:, None, None].expand(
-            -1, 1, logits.shape[-1])))[:, 0]
+    pred = torch.sigmoid(f.at(hist, bins))                             # [N, M]
     err = ((pred - s_next) ** 2).sum(-1)
     w = mask.float()
     return (err * w).sum() / w.sum().clamp_min(1.0)

@@ -224,6 +224,11 @@ class BatchedEnv:
         return self._hit
 
 
+def state_positions(state: torch.Tensor, n_entities: int) -> torch.Tensor:
+    """The entity positions [..., E, 2] m (agents first) of ``BatchedEnv.state()`` rows."""
+    return state[..., :2 * n_entities].reshape(*state.shape[:-1], n_entities, 2)
+
+
 def make_env(cfg: EnvConfig, generator: Optional[torch.Generator] = None) -> BatchedEnv:
     """The contract's entry point: an env of cfg.task with B = cfg.batch_size."""
     if not isinstance(cfg, EnvConfig):

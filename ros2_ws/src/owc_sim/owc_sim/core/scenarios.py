@@ -2,8 +2,9 @@
 
 Sizes follow MPE's simple_* tasks. S (max step distance) defaults to 0.2 m for good agents,
 so any landmark in the 2 m field is reachable in about 10 of the 20 steps; the predator-prey
-adversary is faster (0.25 m). Rewards: good agents share the team reward (plus, if configured, their
-own collision penalty in simple_spread, MPE's local term); the adversary has its own reward.
+adversary is faster (0.25 m). Rewards: good agents share the team reward (plus, if configured,
+their own collision penalty in simple_spread, MPE's local term); the adversary has its own
+reward.
 """
 from __future__ import annotations
 
@@ -100,8 +101,8 @@ class SimpleSpread(Scenario):
         return self.landmark_min_dists(world.pos[:, :a], world.pos[:, a:])  # [B, L] m
 
     def reward(self, world: World) -> torch.Tensor:
-        team = -self._min_dists(world).sum(-1)  # [B] eq. (1), as team_reward
         a = world.n_agents
+        team = self.team_reward(world.pos[:, :a], world.pos[:, a:])  # [B] eq. (1)
         hits = world.contact[:, :, :a].sum(-1).to(torch.float32)  # [B, A] other agents touched
         return team[:, None] - self.cfg.collision_penalty * hits
 
