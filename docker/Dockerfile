@@ -22,7 +22,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
 # toio-py 1.1.0 declares setuptools<70, which it never imports and which torch's setuptools>=77
 # contradicts, so it is installed without deps, next to its real ones (bleak, typing-extensions).
 RUN pip3 install --break-system-packages --no-cache-dir ${TORCH_PIP_ARGS} torch==2.13.0 \
- && pip3 install --break-system-packages --no-cache-dir bleak typing-extensions \
+ && pip3 install --break-system-packages --no-cache-dir bleak typing-extensions cobs==1.2.2 \
  && pip3 install --break-system-packages --no-cache-dir --no-deps toio-py==1.1.0
 
 WORKDIR /opt/owc

@@ -6,18 +6,20 @@
 #   scripts/run_graph.sh --checkpoint DIR [--robots 3] [--mode sim|hw] [--task simple_spread]
 #       [--comm owc|full|none] [--episodes 10] [--seed 12345] [--sync lockstep|realtime]
 #       [--rate 10] [--out results/graph_run] [--label NAME] [--no-record] [--link sim|serial]
+#       [--dry-run]
 #
-# sim: the sim node is the robots, cameras and optical channel. hw: toio_node + camera_node per
-# robot and the transceiver over the Arduino (link serial, ports /dev/owc_rK or --serial-prefix);
-# runs until Ctrl-C. --link serial (with --mode sim): firmware in the loop, the sim twin with the
-# hardware transceiver: mcu_bridge_node runs one simulated Arduino per robot (simavr, real
-# firmware) with optical gates from the sim's /owc/links, and each transceiver runs link:=serial
-# on its pty (docs/RIG.md); needs --sync realtime (the default with it).
-# Source-free: sources scripts/env.sh itself.
+# sim: the sim node is the robots, cameras and optical channel; --episodes 0 runs until Ctrl-C /
+# TERM. hw: toio_node + camera_node per robot and the transceiver over the Arduino (link serial,
+# ports /dev/owc_rK or --serial-prefix), realtime; runs until Ctrl-C. --link serial (with --mode
+# sim): firmware in the loop, the sim twin with the hardware transceiver: mcu_bridge_node runs one
+# simulated Arduino per robot (simavr, real firmware) with optical gates from the sim's
+# /owc/links, and each transceiver runs link:=serial on its pty (docs/RIG.md); realtime.
+# --dry-run: print each node's command line and exit. Node parameters come from
+# scripts/node_params.sh (shared with docker/robot.sh). Sources scripts/env.sh itself.
 set -euo pipefail
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 ROBOTS=3 MODE=sim TASK=simple_spread COMM=owc EPISODES=10 SEED=12345 SYNC="" RATE=10 LINK=sim
-CKPT="" OUT="$ROOT/results/graph_run" LABEL="" RECORD=1 SERIAL_PREFIX=/dev/owc_r
+CKPT="" OUT="$ROOT/results/graph_run" LABEL="" RECORD=1 SERIAL_PREFIX=/dev/owc_r DRY_RUN=0
 while [ $# -gt 0 ]; do
   case $1 in
     --robots) ROBOTS=$2; shift 2;; --mode) MODE=$2; shift 2;; --task) TASK=$2; shift 2;;
@@ -25,33 +27,50 @@ while [ $# -gt 0 ]; do
     --sync) SYNC=$2; shift 2;; --rate) RATE=$2; shift 2;; --checkpoint) CKPT=$2; shift 2;;
     --out) OUT=$2; shift 2;; --label) LABEL=$2; shift 2;; --no-record) RECORD=0; shift;;
     --serial-prefix) SERIAL_PREFIX=$2; shift 2;; --link) LINK=$2; shift 2;;
-    -h|--help) sed -n 2,13p "$0"; exit 0;;
+    --dry-run) DRY_RUN=1; shift;;
+    -h|--help) sed -n 2,15p "$0"; exit 0;;
     *) echo "run_graph.sh: unknown argument $1 (see --help)" >&2; exit 2;;
   esac
 done
 [ -n "$CKPT" ] || { echo "run_graph.sh: --checkpoint DIR is required" >&2; exit 2; }
 case $MODE in sim|hw) ;; *) echo "run_graph.sh: --mode sim or hw, not $MODE" >&2; exit 2;; esac
 case $LINK in sim|serial) ;; *) echo "run_graph.sh: --link sim or serial, not $LINK" >&2; exit 2;; esac
-if [ "$LINK" = serial ]; then
-  [ "$MODE" = sim ] || { echo "run_graph.sh: --link serial is for --mode sim (hw uses the real Arduinos)" >&2; exit 2; }
-  [ "${SYNC:-realtime}" = realtime ] || { echo "run_graph.sh: --link serial needs --sync realtime (the MCUs keep their own time)" >&2; exit 2; }
+bad() { echo "run_graph.sh: $*" >&2; exit 2; }
+case $EPISODES in ''|*[!0-9]*) bad "--episodes must be a whole number >= 0 (0 = run until stopped), not $EPISODES";; esac
+case $ROBOTS in ''|*[!0-9]*) bad "--robots must be a whole number >= 1, not $ROBOTS";; esac
+EPISODES=$((10#$EPISODES)) ROBOTS=$((10#$ROBOTS))
+[ "$ROBOTS" -ge 1 ] || bad "--robots must be a whole number >= 1, not $ROBOTS"
+[ "$LINK" = serial ] && [ "$MODE" = hw ] && bad "--link serial is for --mode sim (hw uses the real Arduinos)"
+# The transceivers talk to Arduinos (real ones in hw, simulated with --link serial): link serial,
+# realtime only (the MCUs keep their own time, a lockstep round cannot be waited for).
+TX_LINK=sim
+if [ "$LINK" = serial ] || [ "$MODE" = hw ]; then
+  TX_LINK=serial
+  [ "${SYNC:-realtime}" = realtime ] \
+    || bad "--mode hw and --link serial need --sync realtime (the MCUs keep their own time)"
   SYNC=realtime
 fi
 SYNC=${SYNC:-lockstep}
 LABEL=${LABEL:-$COMM}
 # shellcheck disable=SC1091
-set +u; . "$ROOT/scripts/env.sh"; set -u
+. "$ROOT/scripts/node_params.sh"
 RUN="$ROOT/scripts/ros2_run"
-mkdir -p "$(dirname "$OUT")"
-LOGS="$OUT.logs"; rm -rf "$LOGS"; mkdir -p "$LOGS"
-SUMMARY="$OUT.jsonl" MCAP="$OUT.mcap" PNG="$OUT.png"
-rm -f "$SUMMARY" "$MCAP"
+SUMMARY="$OUT.jsonl" MCAP="$OUT.mcap" PNG="$OUT.png" LOGS="$OUT.logs"
 PIDS=()
-start() {  # start NAME PKG EXE ARGS...: in its own process group, output to LOGS/NAME.log
-  local name=$1; shift
-  setsid "$RUN" "$@" > "$LOGS/$name.log" 2>&1 &
-  PIDS+=($!)
-}
+if [ $DRY_RUN = 1 ]; then
+  start() { local name=$1; shift; printf '%s:' "$name"; printf ' %q' "$@"; echo; }
+else
+  # shellcheck disable=SC1091
+  set +u; . "$ROOT/scripts/env.sh"; set -u
+  mkdir -p "$(dirname "$OUT")"
+  rm -rf "$LOGS"; mkdir -p "$LOGS"
+  rm -f "$SUMMARY" "$MCAP"
+  start() {  # start NAME PKG EXE ARGS...: in its own process group, output to LOGS/NAME.log
+    local name=$1; shift
+    setsid "$RUN" "$@" > "$LOGS/$name.log" 2>&1 &
+    PIDS+=($!)
+  }
+fi
 stop_all() {
   trap - INT TERM
   for pid in "${PIDS[@]}"; do kill -INT -- "-$pid" 2>/dev/null || true; done
@@ -71,41 +90,40 @@ INTERRUPTED=0
 [ $RECORD = 1 ] && start recorder owc_sim recorder_node --ros-args -p path:="$MCAP"
 if [ "$MODE" = sim ]; then
   SIM_PID_INDEX=${#PIDS[@]}
+  # block = episodes: episode k is env k of evaluate(episodes=N, batch_size=N) (docs/GRAPH.md).
+  # --episodes 0 runs until stopped: the sim's own block (its default) and episodes 0 = never.
+  sim_episodes=(-p episodes:="$EPISODES")
+  [ "$EPISODES" -gt 0 ] && sim_episodes+=(-p block:="$EPISODES")
   start sim owc_sim sim_node --ros-args -p task:="$TASK" -p n_agents:="$ROBOTS" \
     -p comm:="$COMM" -p mode:="$SYNC" -p rate_hz:="$RATE" -p seed:="$SEED" \
-    -p block:="$EPISODES" -p episodes:="$EPISODES" -p summary_path:="$SUMMARY"
+    "${sim_episodes[@]}" -p summary_path:="$SUMMARY"
 fi
-POLICY_EXTRA=()
 if [ "$LINK" = serial ]; then  # firmware in the loop: simulated MCUs on ptys, gates from the sim
-  make -s -C "$ROOT/ros2_ws/src/owc_hw/firmware" all sim
-  PORTS="$OUT.mcu"; rm -rf "$PORTS"
+  PORTS="$OUT.mcu"
+  if [ $DRY_RUN = 0 ]; then
+    make -s -C "$ROOT/ros2_ws/src/owc_hw/firmware" all sim
+    rm -rf "$PORTS"
+  fi
   start bridge owc_hw mcu_bridge_node --ros-args -p n_robots:="$ROBOTS" -p links_dir:="$PORTS"
-  for ((t = 0; t < 100; t++)); do [ -e "$PORTS/robot$((ROBOTS - 1))" ] && break; sleep 0.2; done
-  [ -e "$PORTS/robot$((ROBOTS - 1))" ] || { echo "[run_graph] MCU bridge did not start:"; tail -n 5 "$LOGS/bridge.log"; stop_all; exit 1; }
+  for ((t = 0; t < 100 && DRY_RUN == 0; t++)); do [ -e "$PORTS/robot$((ROBOTS - 1))" ] && break; sleep 0.2; done
+  [ $DRY_RUN = 1 ] || [ -e "$PORTS/robot$((ROBOTS - 1))" ] || { echo "[run_graph] MCU bridge did not start:"; tail -n 5 "$LOGS/bridge.log"; stop_all; exit 1; }
   SERIAL_PREFIX="$PORTS/robot"
-fi
-if [ "$LINK" = serial ] || [ "$MODE" = hw ]; then
-  # the Arduinos send 2 kbit/s: 200 ms slots, one beacon per robot every ROBOTS * 0.2 s
-  POLICY_EXTRA=(-p frame_max_age_s:="$(python -c "print($ROBOTS * 0.2 + 0.1)")")
 fi
 for ((i = 0; i < ROBOTS; i++)); do
   ns=(-r "__ns:=/robot$i")
   if [ "$MODE" = hw ]; then
     start "toio$i" owc_hw toio_node --ros-args "${ns[@]}"
     start "camera$i" owc_hw camera_node --ros-args "${ns[@]}"
-    link=(-p link:=serial -p serial_port:="$SERIAL_PREFIX$i" -p slot_ms:=200.0)
-  elif [ "$LINK" = serial ]; then
-    link=(-p link:=serial -p serial_port:="$SERIAL_PREFIX$i" -p slot_ms:=200.0)
-  else
-    link=(-p link:=sim)
   fi
   start "linescan$i" owc_hw linescan_node --ros-args "${ns[@]}"
-  start "transceiver$i" owc_hw transceiver_node --ros-args "${ns[@]}" -p n_slots:="$ROBOTS" \
-    -p mode:="$SYNC" "${link[@]}"
-  start "policy$i" owc_policy policy_node --ros-args "${ns[@]}" -p checkpoint:="$CKPT" \
-    -p mode:="$SYNC" "${POLICY_EXTRA[@]}"
+  owc_transceiver_args "$TX_LINK" "$SYNC" "$ROBOTS" "$SERIAL_PREFIX$i"
+  start "transceiver$i" owc_hw transceiver_node --ros-args "${ns[@]}" "${OWC_ARGS[@]}"
+  owc_policy_args "$CKPT" "$SYNC" "$ROBOTS" "$TX_LINK"
+  start "policy$i" owc_policy policy_node --ros-args "${ns[@]}" "${OWC_ARGS[@]}"
 done
-echo "[run_graph] $MODE graph (link $LINK): $ROBOTS robots, $TASK, comm $COMM, $SYNC, checkpoint $CKPT" \
+[ $DRY_RUN = 1 ] && exit 0
+echo "[run_graph] $MODE graph (link $LINK): $ROBOTS robots, $TASK, comm $COMM, $SYNC, checkpoint $CKPT," \
+     "episodes $([ "$EPISODES" = 0 ] && echo "0: until stopped" || echo "$EPISODES")" \
      "(domain $ROS_DOMAIN_ID, logs $LOGS)"
 
 if [ "$MODE" = sim ]; then

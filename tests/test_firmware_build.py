@@ -7,7 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from owc_hw.link import DEADMAN_MS, MAX_BODY, MAX_PAYLOAD, NackReason, PacketType
+from owc_hw.link import (BEACON_LEN, BEACON_VERSION, DEADMAN_MS, MAX_BODY, MAX_PAYLOAD,
+                         PROTOCOL_VERSION, VERSION_BYTE, NackReason, PacketType)
+from owc_hw.link.serial_proto import HEADER, MAX_ENCODED, MAX_PACKET
 from owc_hw.link.frame import OVERHEAD, SYNC, SYNC_CHIPS
 
 FW = Path(__file__).resolve().parents[1] / "ros2_ws/src/owc_hw/firmware"
@@ -27,9 +29,18 @@ def test_constants_match_python():
     assert c_define(cfg, "FRAME_OVERHEAD") == OVERHEAD
     assert bytes([c_define(cfg, "SYNC_HI"), c_define(cfg, "SYNC_LO")]) == SYNC
     assert c_define(cfg, "DEADMAN_MS") == DEADMAN_MS
+    assert c_define(cfg, "BEACON_LEN") == BEACON_LEN
+    assert c_define(cfg, "BEACON_VERSION") == BEACON_VERSION
     assert c_define((FW / "optical.c").read_text(), "SYNC_CHIPS") == SYNC_CHIPS
     ser = (FW / "serial.h").read_text()
     assert c_define(ser, "MAX_BODY") == MAX_BODY
+    assert c_define(ser, "PROTOCOL_VERSION") == PROTOCOL_VERSION == 2
+    assert c_define(ser, "VERSION_BYTE") == VERSION_BYTE
+    assert c_define(ser, "PKT_HEADER") == HEADER
+    # the firmware's buffers (serial.c) hold exactly the host's largest packet, encoded
+    src = (FW / "serial.c").read_text()
+    assert re.search(r"#define MAX_RAW \(PKT_MIN \+ MAX_BODY\)", src) and HEADER + 2 + MAX_BODY == MAX_PACKET
+    assert re.search(r"#define MAX_ENC \(MAX_RAW \+ 1u\)", src) and MAX_PACKET + 1 == MAX_ENCODED
     for t in PacketType:
         assert re.search(rf"PKT_{t.name}\s*=\s*0x{t.value:02X}", ser), t
     for r in NackReason:

@@ -11,8 +11,8 @@ import pytest
 import serial
 
 from owc_hw.link import (
-    FrameReceiver, McuLink, PacketType, decode_beacon, encode_beacon, frame_chips, parse_rx_frame,
-    parse_stats,
+    VERSION_BYTE, FrameReceiver, McuLink, PacketType, cobs_encode, crc16_bytes, decode_beacon,
+    encode_beacon, encode_packet, frame_chips, parse_rx_frame, parse_stats,
 )
 
 FW = Path(__file__).resolve().parents[1] / "ros2_ws/src/owc_hw/firmware"
@@ -185,6 +185,48 @@ def test_garbage_on_serial_is_survived(rig):
     st = rig.stats(rig.a)
     assert st.serial_errors > 0 and st.reset_flags == 1  # no watchdog reset happened
     rig.a.tx_beacon(BEACON)
+    frames = rig.collect(rig.b, 4.0, keepalive=[rig.a], until=1)
+    assert frames and frames[0].payload == BEACON
+
+
+def test_firmware_refuses_v1_and_packets_a_byte_short_or_long(rig):
+    """Protocol v2 in the firmware itself: a v1 host's packets, and v2 packets with one byte lost
+    or added on the line (the cases v1's CRC let through), get no answer and are counted."""
+    before = rig.stats(rig.a)
+    v1_ping = cobs_encode(b"\x01\x07" + crc16_bytes(b"\x01\x07")) + b"\x00"
+    # a PING whose CRC ends in 0x00, so its COBS form ends in an empty block (code 01)
+    ptype, seq = next((t, q) for t in (PacketType.PING, PacketType.GET_STATS, PacketType.STOP_TX)
+                      for q in range(256) if crc16_bytes(bytes([VERSION_BYTE, 0, 0, t, q]))[1] == 0)
+    wire = encode_packet(ptype, seq)
+    assert wire[-2:] == b"\x01\x00"
+    beacon = encode_packet(PacketType.TX_BEACON, 77, BEACON)
+    bad = [v1_ping, v1_ping,
+           wire[:-2] + b"\x00",                   # last COBS code lost: one 0x00 short
+           wire[:-1] + b"\x01\x00",               # stray 0x01: one 0x00 long
+           beacon[:8] + beacon[9:],               # a byte lost mid-packet
+           beacon[:8] + b"\x55" + beacon[8:]]     # a byte added mid-packet
+    rig.a.port.write(b"".join(bad))
+    after = rig.stats(rig.a)
+    assert after.serial_errors - before.serial_errors == len(bad)
+    assert after.version_errors - before.version_errors == 2          # the v1 ones, by name
+    assert after.serial_ok - before.serial_ok == 1                    # only our GET_STATS
+    assert not after.tx_armed
+    rig.a.port.write(wire)                                            # the same PING, whole
+    answer = PacketType.STATS if ptype == PacketType.GET_STATS else PacketType.ACK
+    pkt, others = rig.a.wait_for(answer, 3.0)
+    assert pkt is not None and not [p for p in others if p.type == PacketType.NACK]
+
+
+def test_tx_beacon_of_wrong_length_or_version_is_nacked_and_never_sent(rig):
+    for body, reason in ((BEACON[:-1], 1), (BEACON + b"\x00", 1), (bytes([1]) * 64, 1),
+                         (b"\x02" + BEACON[1:], 2)):
+        seq = rig.a.send(PacketType.TX_BEACON, body)
+        nack, _ = rig.a.wait_for(PacketType.NACK, 3.0)
+        assert nack is not None and nack.body == bytes([PacketType.TX_BEACON, seq, reason]), body
+    assert rig.collect_sim(rig.b, 0.6, keepalive=[rig.a]) == []
+    st = rig.stats(rig.a)
+    assert st.tx_frames == 0 and not st.tx_armed
+    rig.a.tx_beacon(BEACON)                                           # the right one goes out
     frames = rig.collect(rig.b, 4.0, keepalive=[rig.a], until=1)
     assert frames and frames[0].payload == BEACON
 

@@ -14,7 +14,8 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from owc_hw.link import (PacketDecoder, PacketType, encode_beacon, encode_packet)
+from owc_hw.link import (PacketDecoder, PacketType, cobs_encode, crc16_bytes, encode_beacon,
+                         encode_packet)
 from owc_hw.serial_link import SerialLink, firmware_frame_ms
 from owc_sim.node_params import ParamError
 
@@ -193,6 +194,25 @@ def test_bad_parameters_name_themselves(tmp_path):
     with pytest.raises(ParamError, match="'slot_ms' = 25"):
         SerialLink("loop://", 0, 3, 25.0)
     assert firmware_frame_ms() == 88                      # docs/LINK.md: 88.0 ms on air
+
+
+def test_mcu_with_v1_firmware_is_refused_by_name(caplog):
+    """Old firmware answers in protocol v1: nothing of it is taken, it is counted, and one error
+    says what to do. A payload that is not a beacon is refused before it reaches the port."""
+    port = MemPort()
+    link = SerialLink("mem", 0, 1, 200, align=False, opener=lambda _: port,
+                      log=logging.getLogger("v1"))
+    v1 = [b"\x85\x00\x01", b"\x81\x00\x01\x00"]                 # BOOT, ACK(PING) in v1
+    port.chunks = [b"\x00" + b"".join(cobs_encode(r + crc16_bytes(r)) + b"\x00" for r in v1) * 3]
+    with caplog.at_level(logging.ERROR, logger="v1"):
+        assert link.poll() + link.poll() == []
+    h = link.host_stats()
+    assert (h.v1_packets, h.version_errors, h.packets_ok) == (6, 6, 0)
+    errors = [r.getMessage() for r in caplog.records if r.levelno == logging.ERROR]
+    assert len(errors) == 1 and "serial protocol v1" in errors[0] and "flash" in errors[0]
+    with pytest.raises(ValueError, match="exactly 15"):
+        link.send(BEACON[:-1])
+    assert link.connected
 
 
 # ---- fuzz: the host decoder path ---------------------------------------------------------

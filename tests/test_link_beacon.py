@@ -26,6 +26,20 @@ def test_angle_wraps_and_pi_is_minus_pi():
     (dict(sender_id=256), "sender_id"), (dict(seq=-1), "seq"), (dict(x=40.0), "x = 40"),
     (dict(y=float("nan")), "y must be finite"), (dict(view_dir=float("inf")), "view_dir"),
     (dict(topology=[0] * 33), "at most 32"), (dict(topology=[0, 2]), r"topology\[1\]"),
+    # wrong types: these raised struct.error / TypeError before, not a ValueError naming the field
+    (dict(sender_id=1.5), r"sender_id = 1.5 must be an integer in 0..255"),
+    (dict(sender_id=2.0), r"sender_id = 2.0 must be an integer in 0..255"),
+    (dict(sender_id=True), r"sender_id = True must be an integer"),
+    (dict(sender_id="3"), r"sender_id = '3' must be an integer in 0..255"),
+    (dict(seq=None), r"seq = None must be an integer in 0..65535"),
+    (dict(seq=70000), r"seq = 70000 outside 0..65535"),
+    (dict(x="0.3"), r"x = '0.3' must be a finite number \(m, within \+-32.767\)"),
+    (dict(y=None), r"y = None must be a finite number"),
+    (dict(view_dir=[0.1]), r"view_dir = \[0.1\] must be a finite number \(rad"),
+    (dict(topology=5), r"topology = 5 must be a sequence of 0/1 entries"),
+    (dict(topology="101"), r"topology = '101' must be a sequence"),
+    (dict(topology=[1, "1"]), r"topology\[1\] = '1'; entries must be 0 or 1"),
+    (dict(topology=[None]), r"topology\[0\] = None"),
 ])
 def test_encode_errors_name_the_field(kwargs, match):
     args = dict(sender_id=1, seq=1, x=0.0, y=0.0, view_dir=0.0, topology=[1])
@@ -44,6 +58,25 @@ def test_decode_errors():
         decode_beacon(good[:10] + b"\x21" + good[11:])
     with pytest.raises(ValueError, match="beyond entity count 2"):
         decode_beacon(good[:11] + b"\x07\x00\x00\x00")
+
+
+def test_numpy_fields_are_accepted():
+    import numpy as np
+    b = encode_beacon(np.uint8(3), np.int64(0x1234), np.float32(0.45), np.float64(-0.3),
+                      np.float32(math.pi / 2), np.array([1, 0, 1, 1, 0, 0], dtype=np.uint8))
+    assert b == encode_beacon(3, 0x1234, 0.45, -0.3, math.pi / 2, [1, 0, 1, 1, 0, 0])
+
+
+@given(st.one_of(st.none(), st.booleans(), st.text(max_size=3), st.floats(), st.integers(),
+                 st.lists(st.integers(-2, 3), max_size=3)))
+def test_any_bad_field_is_a_value_error(value):
+    for field in ("sender_id", "seq", "x", "y", "view_dir", "topology"):
+        args = dict(sender_id=1, seq=1, x=0.0, y=0.0, view_dir=0.0, topology=[1])
+        args[field] = value
+        try:
+            encode_beacon(**args)
+        except ValueError as e:
+            assert field in str(e)
 
 
 @given(st.integers(0, 255), st.integers(0, 65535), st.floats(-32.7, 32.7), st.floats(-32.7, 32.7),

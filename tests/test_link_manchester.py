@@ -64,5 +64,10 @@ def test_fuzz_decode_only_documented_errors(c):
 
 @given(st.binary(max_size=100))
 def test_crc16_matches_independent_implementation(data):
-    import binascii  # crc_hqx with init 0xFFFF is CRC-16/CCITT-FALSE
-    assert crc16_ccitt_false(data) == binascii.crc_hqx(data, 0xFFFF)
+    # crc16_ccitt_false is binascii.crc_hqx now: check it against the textbook bitwise form
+    crc = 0xFFFF
+    for b in data:
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    assert crc16_ccitt_false(data) == crc

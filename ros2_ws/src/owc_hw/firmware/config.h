@@ -29,6 +29,10 @@
 #endif
 
 #define MAX_PAYLOAD   64u
+/* TX_BEACON takes exactly one beacon (owc_hw/link/beacon.py, version 1, 15 bytes): anything
+ * else is NACKed, so a wrong or cut payload is never put on the air. */
+#define BEACON_LEN     15u
+#define BEACON_VERSION 1u
 #define FRAME_OVERHEAD 7u          /* preamble 2, sync 2, length 1, CRC 2 */
 #define SYNC_HI 0xD3u
 #define SYNC_LO 0x91u

@@ -55,7 +55,7 @@ static uint8_t put_rx_head(uint8_t *p)
 
 static void send_stats(void)
 {
-    uint8_t b[26];
+    uint8_t b[28];
     uint8_t n = put_rx_head(b);
     put16(b + n, tx_frames);            put16(b + n + 2, tx_skipped);
     put16(b + n + 4, serial_ok_count()); put16(b + n + 6, serial_error_count());
@@ -65,6 +65,7 @@ static void send_stats(void)
     b[n + 12] = slot_index;
     b[n + 13] = slot_count;
     put16(b + n + 14, slot_ms);
+    put16(b + n + 16, serial_version_error_count());
     serial_send(PKT_STATS, b, sizeof b);
 }
 
@@ -84,7 +85,8 @@ static void on_packet(uint8_t type, uint8_t seq, const uint8_t *body, uint8_t le
         break;
     }
     case PKT_TX_BEACON:
-        if (len == 0 || len > MAX_PAYLOAD) { reply(type, seq, NACK_BAD_LENGTH); break; }
+        if (len != BEACON_LEN) { reply(type, seq, NACK_BAD_LENGTH); break; }
+        if (body[0] != BEACON_VERSION) { reply(type, seq, NACK_BAD_VALUE); break; }
         memcpy(beacon, body, len);             /* Tx copies at slot start: no tearing */
         beacon_len = len;
         reply(type, seq, 0);

@@ -1,6 +1,7 @@
-/* UART with an interrupt-driven receive ring, and the COBS packet layer on top of it.
- * Garbage never reaches the handler: a packet is handed on only after COBS and CRC check;
- * anything else is counted in serial_errors and the decoder resyncs at the next 0x00. */
+/* UART with an interrupt-driven receive ring, and the COBS packet layer (protocol v2) on top.
+ * Garbage never reaches the handler: a packet is handed on only after its COBS, version byte,
+ * length field and CRC check; anything else is counted in serial_errors and the decoder resyncs
+ * at the next 0x00. */
 #include <avr/interrupt.h>
 #include <util/atomic.h>
 #include "config.h"
@@ -8,15 +9,15 @@
 #include "crc16.h"
 
 #define RING 128u                               /* power of two */
-#define MAX_RAW (2u + MAX_BODY + 2u)
-#define MAX_ENC (MAX_RAW + 2u)
+#define MAX_RAW (PKT_MIN + MAX_BODY)
+#define MAX_ENC (MAX_RAW + 1u)                  /* COBS adds one byte below 254 */
 
 static volatile uint8_t ring[RING];
 static volatile uint8_t ring_head, ring_tail;   /* ISR writes head, main reads tail */
 static uint8_t enc[MAX_ENC];
 static uint8_t enc_n, discarding;
 static uint8_t tx_seq;
-static uint16_t ok_count, err_count;
+static uint16_t ok_count, err_count, version_err_count;
 
 void serial_init(void)
 {
@@ -39,6 +40,7 @@ ISR(USART_RX_vect)
 uint8_t serial_rx_pending(void) { return ring_head != ring_tail; }
 uint16_t serial_ok_count(void) { return ok_count; }
 uint16_t serial_error_count(void) { return err_count; }
+uint16_t serial_version_error_count(void) { return version_err_count; }
 
 void serial_write_byte(uint8_t b)
 {
@@ -63,15 +65,29 @@ static int16_t cobs_decode_inplace(uint8_t n)
     return out;
 }
 
+/* The same checks, in the same order, as owc_hw.link.serial_proto.decode_frame. Every COBS
+ * decode of E bytes gives E - 1, so a byte lost or added changes n by one and n no longer
+ * matches the length field; the check byte catches a length field shifted by such a byte. */
 static void finish_packet(packet_handler_t handler)
 {
     int16_t n = cobs_decode_inplace(enc_n);
-    if (n < 4 || crc16(enc, (uint8_t)n) != 0) {
+    if (n < 1) {                                /* not COBS, or empty */
+        err_count++;
+        return;
+    }
+    if (enc[0] != VERSION_BYTE) {               /* a v1 host (its type comes first) or noise */
+        err_count++;
+        version_err_count++;
+        return;
+    }
+    uint8_t len = enc[1];
+    if (n < (int16_t)PKT_MIN || len > MAX_BODY || (uint8_t)(len + enc[2]) != 0
+        || n != (int16_t)(PKT_MIN + len) || crc16(enc, (uint8_t)n) != 0) {
         err_count++;
         return;
     }
     ok_count++;
-    handler(enc[0], enc[1], &enc[2], (uint8_t)(n - 4));
+    handler(enc[3], enc[4], &enc[PKT_HEADER], len);
 }
 
 void serial_poll(packet_handler_t handler)
@@ -97,16 +113,19 @@ void serial_send(uint8_t type, const uint8_t *body, uint8_t len)
     static uint8_t raw[MAX_RAW];
     if (len > MAX_BODY)
         return;
-    raw[0] = type;
-    raw[1] = tx_seq++;
+    raw[0] = VERSION_BYTE;
+    raw[1] = len;
+    raw[2] = (uint8_t)-len;                     /* length check: len + raw[2] = 0 (mod 256) */
+    raw[3] = type;
+    raw[4] = tx_seq++;
     for (uint8_t i = 0; i < len; i++)
-        raw[2 + i] = body[i];
-    uint8_t n = (uint8_t)(len + 2u);
+        raw[PKT_HEADER + i] = body[i];
+    uint8_t n = (uint8_t)(len + PKT_HEADER);
     uint16_t crc = crc16(raw, n);
     raw[n++] = (uint8_t)(crc >> 8);
     raw[n++] = (uint8_t)crc;
     /* COBS: each block = code (1 + length of the run of non-zero bytes), then the run. A
-     * packet is at most MAX_RAW = 84 bytes, so no run reaches the 254-byte block limit. */
+     * packet is at most MAX_RAW = 87 bytes, so no run reaches the 254-byte block limit. */
     uint8_t start = 0, end;
     do {
         end = start;

@@ -17,8 +17,11 @@ What it does (docs/LINK.md for the packets, docs/RIG.md "Firmware in the loop" f
   policy went quiet) is withdrawn with STOP_TX: the robot does not shout a stale position.
 - ``poll()`` -> payloads of RX_FRAME packets; ``stats()`` -> the MCU's (frames_ok, crc_errors,
   decode_errors) accumulated since this link started (u16 wrap and MCU resets handled).
-  Host-side garbage on the line (bad COBS, bad CRC, truncated or over-long packets, short
-  RX_FRAMEs) is dropped and counted in ``host_stats()``; the decoder resyncs at the next 0x00.
+  Host-side garbage on the line (bad COBS, bad CRC, a length field that disagrees with the bytes
+  received, truncated or over-long packets, short RX_FRAMEs) is dropped and counted in
+  ``host_stats()``; the decoder resyncs at the next 0x00. Packets of serial protocol v1 (old
+  firmware) are refused and counted as ``version_errors``/``v1_packets``, with an error that
+  says to reflash the firmware.
 - the port vanishes (USB unplugged, harness gone): the error is logged once, the link retries
   every ``reconnect_s`` and logs the reconnection; nothing raises out of ``poll``/``send``.
 - a port that cannot be opened at start raises ``ParamError`` naming ``serial_port`` (the node
@@ -34,8 +37,8 @@ from typing import Callable, List, Optional, Tuple
 
 from owc_sim.node_params import ParamError
 
-from .link import (BEACON_LEN, DEADMAN_MS, McuLink, PacketDecoder, PacketType, parse_rx_frame,
-                   parse_stats)
+from .link import (BEACON_LEN, DEADMAN_MS, PROTOCOL_VERSION, McuLink, PacketDecoder, PacketType,
+                   check_beacon_payload, parse_rx_frame, parse_stats)
 from .transceiver_core import Link
 
 BAUD = 115200
@@ -62,6 +65,8 @@ class HostStats:
     crc_errors: int = 0        # packet CRC (serial line), not the optical CRC
     cobs_errors: int = 0
     length_errors: int = 0
+    version_errors: int = 0    # not protocol v2 (includes v1_packets)
+    v1_packets: int = 0        # well-formed protocol v1 packets: the MCU runs old firmware
     overflows: int = 0
     bytes_dropped: int = 0
     bad_rx_frames: int = 0     # RX_FRAME / STATS packets too short to parse
@@ -74,7 +79,23 @@ class HostStats:
 
     @property
     def garbage(self) -> int:
-        return self.crc_errors + self.cobs_errors + self.length_errors + self.overflows
+        return (self.crc_errors + self.cobs_errors + self.length_errors + self.version_errors
+                + self.overflows)
+
+
+def check_slot_ms(slot_ms: float, n_slots: int) -> int:
+    """The whole-ms slot the firmware can use, or ParamError naming 'slot_ms' (the rule that
+    the launchers' shared parameters, scripts/node_params.sh, are tested against)."""
+    ms = int(round(slot_ms))
+    need = firmware_frame_ms()
+    if ms < need or abs(ms - slot_ms) > 1e-6:
+        raise ParamError(f"parameter 'slot_ms' = {slot_ms} is invalid for link serial: the "
+                         f"firmware sends at {FIRMWARE_BIT_RATE} bit/s, a beacon frame takes "
+                         f"{need} ms; allowed: whole ms >= {need} (e.g. 200)")
+    if n_slots * ms > 0xFFFF:
+        raise ParamError(f"parameter 'slot_ms' = {slot_ms} is invalid: n_slots * slot_ms = "
+                         f"{n_slots * ms} ms exceeds the firmware's 65535 ms cycle")
+    return ms
 
 
 class SerialLink(Link):
@@ -84,15 +105,7 @@ class SerialLink(Link):
                  opener: Callable[[str], object] = open_serial,
                  clock: Callable[[], float] = time.monotonic,
                  wall: Callable[[], float] = time.time) -> None:
-        ms = int(round(slot_ms))
-        need = firmware_frame_ms()
-        if ms < need or abs(ms - slot_ms) > 1e-6:
-            raise ParamError(f"parameter 'slot_ms' = {slot_ms} is invalid for link serial: the "
-                             f"firmware sends at {FIRMWARE_BIT_RATE} bit/s, a beacon frame takes "
-                             f"{need} ms; allowed: whole ms >= {need} (e.g. 200)")
-        if n_slots * ms > 0xFFFF:
-            raise ParamError(f"parameter 'slot_ms' = {slot_ms} is invalid: n_slots * slot_ms = "
-                             f"{n_slots * ms} ms exceeds the firmware's 65535 ms cycle")
+        ms = check_slot_ms(slot_ms, n_slots)
         if not heartbeat_s * 1000 < DEADMAN_MS:
             raise ValueError(f"heartbeat_s {heartbeat_s} must be shorter than the dead-man "
                              f"({DEADMAN_MS} ms)")
@@ -190,6 +203,7 @@ class SerialLink(Link):
 
     # -- Link ----------------------------------------------------------------------------
     def send(self, payload: bytes) -> None:
+        check_beacon_payload(payload)   # ValueError here, not a "port lost" inside _write
         self.beacon, self.beacon_t = bytes(payload), self.clock()
         if self._slot_acked:        # never in a wrong slot: held until SET_SLOT is acked
             self._send_beacon()
@@ -325,6 +339,11 @@ class SerialLink(Link):
         h = self.host
         h.packets_ok, h.crc_errors, h.cobs_errors = d.packets_ok, d.crc_errors, d.cobs_errors
         h.length_errors, h.overflows, h.bytes_dropped = d.length_errors, d.overflows, d.bytes_dropped
+        if d.v1_packets and not h.v1_packets:   # once: every packet of it would repeat this
+            self._error(f"serial {self.port_name}: the MCU speaks serial protocol v1 (old "
+                        f"firmware); its packets are refused, this host speaks v{PROTOCOL_VERSION}."
+                        " Flash the firmware: make -C ros2_ws/src/owc_hw/firmware flash")
+        h.version_errors, h.v1_packets = d.version_errors, d.v1_packets
         rep = (h.garbage + h.bad_rx_frames, h.bytes_dropped)
         if rep != self._last_host_report:
             self._last_host_report = rep

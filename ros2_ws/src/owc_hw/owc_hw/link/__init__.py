@@ -10,8 +10,9 @@ from .frame import (
 )
 from .manchester import ManchesterError, decode, decode_bits, encode
 from .serial_proto import (
-    DEADMAN_MS, MAX_BODY, CobsError, DecoderStats, McuLink, McuStats, NackReason, Packet,
-    PacketDecoder, PacketType, RxFrame, cobs_decode, cobs_encode, encode_packet, parse_rx_frame,
+    DEADMAN_MS, MAX_BODY, PROTOCOL_VERSION, VERSION_BYTE, CobsError, DecoderStats, McuLink,
+    McuStats, NackReason, Packet, PacketDecoder, PacketError, PacketType, RxFrame,
+    check_beacon_payload, cobs_decode, cobs_encode, decode_frame, encode_packet, parse_rx_frame,
     parse_stats, set_slot_body,
 )
 

@@ -15,11 +15,14 @@ Payload, 15 bytes, multi-byte fields little-endian:
                        bits >= M must be 0
 
 Positions are rounded to the nearest mm and out-of-range values raise ValueError rather than
-clip, so a wrong unit (e.g. mm passed as m) fails loudly at the sender.
+clip, so a wrong unit (e.g. mm passed as m) fails loudly at the sender. Every bad field (a wrong
+type too: sender_id 1.5, x "0.3") raises ValueError naming the field and its allowed range, never
+a struct.error or TypeError from deep inside the packing.
 """
 from __future__ import annotations
 
 import math
+import operator
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -44,9 +47,37 @@ class Beacon:
         return encode_beacon(self.sender_id, self.seq, self.x, self.y, self.view_dir, self.topology)
 
 
+def _uint(value: int, name: str, hi: int) -> int:
+    """An integer field in 0..hi: ints and numpy integers; not bool, float (even 2.0) or str,
+    which would mean the caller mixed up its fields."""
+    try:
+        v = operator.index(value)
+    except TypeError:
+        v = None
+    if v is None or isinstance(value, bool):
+        raise ValueError(f"{name} = {value!r} must be an integer in 0..{hi}")
+    if not 0 <= v <= hi:
+        raise ValueError(f"{name} = {v} outside 0..{hi}")
+    return v
+
+
+def _real(value: float, name: str, allowed: str) -> float:
+    """A real field: ints, floats, numpy scalars; not bool or str (float("0.3") would pass)."""
+    v = None
+    if not isinstance(value, (bool, str, bytes)):
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            pass
+    if v is None:
+        raise ValueError(f"{name} = {value!r} must be a finite number ({allowed})")
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r} ({allowed})")
+    return v
+
+
 def _mm(value: float, name: str) -> int:
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value}")
+    value = _real(value, name, "m, within +-32.767")
     mm = round(value * 1000.0)
     if not -32768 <= mm <= 32767:
         raise ValueError(f"{name} = {value} m is outside the int16 mm range (+-32.767 m)")
@@ -54,8 +85,7 @@ def _mm(value: float, name: str) -> int:
 
 
 def _angle_units(angle: float) -> int:
-    if not math.isfinite(angle):
-        raise ValueError(f"view_dir must be finite, got {angle}")
+    angle = _real(angle, "view_dir", "rad, any finite value; wrapped to [-pi, pi)")
     wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
     units = round(wrapped / ANGLE_UNIT)
     return ((units + 32768) % 65536) - 32768  # +pi rounds to -pi: same direction
@@ -65,16 +95,17 @@ def encode_beacon(
     sender_id: int, seq: int, x: float, y: float, view_dir: float, topology: Sequence[int]
 ) -> bytes:
     """15-byte beacon payload; ValueError naming the field that is out of range."""
-    if not 0 <= sender_id <= 255:
-        raise ValueError(f"sender_id {sender_id} outside 0..255")
-    if not 0 <= seq <= 0xFFFF:
-        raise ValueError(f"seq {seq} outside 0..65535")
+    sender_id = _uint(sender_id, "sender_id", 255)
+    seq = _uint(seq, "seq", 0xFFFF)
+    if isinstance(topology, (str, bytes)) or not hasattr(topology, "__iter__"):
+        raise ValueError(f"topology = {topology!r} must be a sequence of 0/1 entries "
+                         f"(at most {MAX_ENTITIES})")
     topo = list(topology)
     if len(topo) > MAX_ENTITIES:
         raise ValueError(f"topology has {len(topo)} entities; at most {MAX_ENTITIES}")
     bits = 0
     for m, v in enumerate(topo):
-        if v not in (0, 1):  # also accepts True/False and numpy 0/1
+        if isinstance(v, (str, bytes)) or v not in (0, 1):  # True/False, numpy 0/1 are fine
             raise ValueError(f"topology[{m}] = {v!r}; entries must be 0 or 1")
         bits |= int(v) << m
     return _FMT.pack(

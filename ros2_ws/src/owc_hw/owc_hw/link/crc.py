@@ -1,25 +1,18 @@
-"""CRC-16/CCITT-FALSE and CRC-8 (SMBus polynomial), table-driven.
+"""CRC-16/CCITT-FALSE and CRC-8 (SMBus polynomial).
 
 CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, xorout 0x0000, check 0x29B1 for
-b"123456789". The same algorithm runs in the firmware (firmware/crc16.c), so a frame built on
-either side checks on the other. On the wire it is appended MSB first, as the CRC is defined: then
-`crc16(data + crc_bytes) == 0`, which the tests pin.
+b"123456789". That is exactly the stdlib's ``binascii.crc_hqx(data, 0xFFFF)`` (C, no table of our
+own to get wrong). The same algorithm runs in the firmware (firmware/crc16.c: avr-libc's
+_crc_xmodem_update), so a frame built on either side checks on the other. On the wire it is
+appended MSB first, as the CRC is defined: then `crc16(data + crc_bytes) == 0`, which the tests pin.
 """
 from __future__ import annotations
 
+import binascii
+
 CRC16_INIT = 0xFFFF
-CRC16_POLY = 0x1021
+CRC16_POLY = 0x1021  # documentation: crc_hqx implements this polynomial
 CRC8_POLY = 0x07  # CRC-8/SMBUS: init 0x00, check 0xF4
-
-
-def _make_table16() -> tuple[int, ...]:
-    table = []
-    for byte in range(256):
-        crc = byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ CRC16_POLY) if crc & 0x8000 else (crc << 1)
-        table.append(crc & 0xFFFF)
-    return tuple(table)
 
 
 def _make_table8() -> tuple[int, ...]:
@@ -32,15 +25,12 @@ def _make_table8() -> tuple[int, ...]:
     return tuple(table)
 
 
-_T16 = _make_table16()
 _T8 = _make_table8()
 
 
 def crc16_ccitt_false(data: bytes | bytearray | memoryview, crc: int = CRC16_INIT) -> int:
     """CRC-16/CCITT-FALSE of `data`; pass a previous result as `crc` to continue a running CRC."""
-    for b in bytes(data):
-        crc = ((crc << 8) & 0xFFFF) ^ _T16[((crc >> 8) ^ b) & 0xFF]
-    return crc
+    return binascii.crc_hqx(data, crc)
 
 
 def crc16_bytes(data: bytes | bytearray | memoryview) -> bytes:

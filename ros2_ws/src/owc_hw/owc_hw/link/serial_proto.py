@@ -1,15 +1,35 @@
-"""Host <-> Arduino protocol over USB serial (115200 8N1).
+"""Host <-> Arduino protocol over USB serial (115200 8N1), version 2.
 
-A packet before framing: type u8, seq u8, body (0..MAX_BODY bytes), CRC-16/CCITT-FALSE over
-type+seq+body (MSB first). On the wire it is COBS-encoded and ended by one 0x00, so a receiver
-that joins mid-stream, or sees noise, resyncs at the next 0x00. Multi-byte body fields are
-little-endian. The firmware (firmware/serial.c, main.c) implements the same.
+A packet before framing (docs/LINK.md has the table):
+
+    offset size  field
+    0      1     version byte VERSION_BYTE = 0xA0 | PROTOCOL_VERSION = 0xA2
+    1      1     body length N, 0..MAX_BODY
+    2      1     length check (-N) & 0xFF, so N + check = 0 (mod 256)
+    3      1     type
+    4      1     seq
+    5      N     body (multi-byte fields little-endian)
+    5+N    2     CRC-16/CCITT-FALSE over bytes 0..4+N, MSB first
+
+On the wire it is COBS-encoded and ended by one 0x00, so a receiver that joins mid-stream, or sees
+noise, resyncs at the next 0x00. The firmware (firmware/serial.c, main.c) implements the same.
+
+Why the header looks like this (v1 had only type, seq, body, CRC): a CRC without a length accepts
+a packet with a trailing 0x00 added or removed (CRC register 0 stays 0 over zero bytes), which
+COBS produces from one lost or stray code byte. In v2 every successful COBS decode of E encoded
+bytes (< 254 here) gives E - 1 bytes, so one byte dropped or added anywhere changes the decoded
+length by one, and the length field no longer matches. Bytes near the front can shift the length
+field itself; the check byte catches that (a shifted pair N', check' cannot both fit: that would
+need 2N = +-1 mod 256), and the version byte 0xA2 is larger than any encoded packet, so losing
+the first COBS code leaves a code that overruns. The tests try every single-byte deletion and
+insertion and need the header alone to reject them, CRC aside. 0xA2 is also no v1 type
+(0x01..0x05, 0x81..0x85), so a v1 packet is told apart and refused by name.
 
 Types and bodies:
     host -> MCU
       PING 0x01       (empty)                             heartbeat; MCU answers ACK
       SET_SLOT 0x02   index u8, count u8, slot_ms u16     TDMA slot; epoch restarts now; ACK/NACK
-      TX_BEACON 0x03  payload 1..64 bytes                 sent optically once per own slot; ACK/NACK
+      TX_BEACON 0x03  beacon payload, exactly BEACON_LEN  sent optically once per own slot; ACK/NACK
       GET_STATS 0x04  (empty)                             MCU answers STATS
       STOP_TX 0x05    (empty)                             forget the beacon; ACK
     MCU -> host
@@ -29,10 +49,17 @@ import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from cobs import cobs as _cobs
+
+from .beacon import BEACON_LEN, BEACON_VERSION
 from .crc import crc16_bytes, crc16_ccitt_false
 
+PROTOCOL_VERSION = 2
+VERSION_BYTE = 0xA0 | PROTOCOL_VERSION
+HEADER = 5                     # version, length, length check, type, seq
 MAX_BODY = 80
-MAX_PACKET = 2 + MAX_BODY + 2
+MIN_PACKET = HEADER + 2
+MAX_PACKET = HEADER + MAX_BODY + 2
 MAX_ENCODED = MAX_PACKET + MAX_PACKET // 254 + 1
 DEADMAN_MS = 2000
 
@@ -60,46 +87,31 @@ class CobsError(ValueError):
     """Bytes that are not a valid COBS encoding."""
 
 
+class PacketError(ValueError):
+    """A delimited frame that is not a valid v2 packet; ``kind`` says which check refused it:
+    "cobs", "version" (another protocol version, or no version byte), "length", "crc";
+    ``version`` is the other protocol version when one was recognised (1 for a v1 packet)."""
+
+    def __init__(self, kind: str, message: str, version: int | None = None) -> None:
+        super().__init__(message)
+        self.kind = kind
+        self.version = version
+
+
 def cobs_encode(data: bytes | bytearray | memoryview) -> bytes:
     """COBS encoding of `data` (no 0x00 inside; the caller appends the 0x00 delimiter).
 
-    Minimal form: a full 254-byte block at the very end gets no empty block after it.
+    The `cobs` package; minimal form: a full 254-byte block at the very end gets no empty block.
     """
-    data = bytes(data)
-    out = bytearray([0])
-    code_at, code = 0, 1
-    for i, b in enumerate(data):
-        if b:
-            out.append(b)
-            code += 1
-        if not b or (code == 0xFF and i + 1 < len(data)):
-            out[code_at] = code
-            code_at, code = len(out), 1
-            out.append(0)
-    out[code_at] = code
-    return bytes(out)
+    return _cobs.encode(bytes(data))
 
 
 def cobs_decode(data: bytes | bytearray | memoryview) -> bytes:
     """Inverse of cobs_encode (without the delimiter); CobsError on a zero or overrun code."""
-    data = bytes(data)
-    out = bytearray()
-    i = 0
-    while i < len(data):
-        code = data[i]
-        if code == 0:
-            raise CobsError(f"zero byte inside COBS data at offset {i}")
-        end = i + code
-        if end > len(data):
-            raise CobsError(f"COBS code {code} at offset {i} runs past the end ({len(data)} bytes)")
-        block = data[i + 1 : end]
-        if 0 in block:
-            raise CobsError(f"zero byte inside COBS block at offset {i}")
-        out += block
-        i = end
-        if code != 0xFF and i < len(data):
-            out.append(0)
-    return bytes(out)
+    try:
+        return _cobs.decode(bytes(data))
+    except _cobs.DecodeError as e:
+        raise CobsError(f"not COBS: {e}") from None
 
 
 @dataclass(frozen=True)
@@ -110,13 +122,61 @@ class Packet:
 
 
 def encode_packet(ptype: int, seq: int, body: bytes = b"") -> bytes:
-    """One framed packet: COBS(type, seq, body, CRC) + 0x00. ValueError on bad field ranges."""
+    """One framed v2 packet: COBS(header, body, CRC) + 0x00. ValueError on bad field ranges."""
     if not 0 <= ptype <= 255 or not 0 <= seq <= 255:
         raise ValueError(f"type {ptype} and seq {seq} must be 0..255")
     if len(body) > MAX_BODY:
         raise ValueError(f"body of {len(body)} bytes exceeds MAX_BODY={MAX_BODY}")
-    raw = bytes([ptype, seq]) + bytes(body)
+    n = len(body)
+    raw = bytes([VERSION_BYTE, n, -n & 0xFF, ptype, seq]) + bytes(body)
     return cobs_encode(raw + crc16_bytes(raw)) + b"\x00"
+
+
+def _v1_type(raw: bytes) -> int | None:
+    """The type of a well-formed protocol v1 packet (type, seq, body, CRC-16), else None."""
+    if len(raw) >= 4 and raw[0] in _V1_TYPES and crc16_ccitt_false(raw) == 0:
+        return raw[0]
+    return None
+
+
+_V1_TYPES = frozenset(int(t) for t in PacketType)
+
+
+def decode_frame(enc: bytes | bytearray | memoryview) -> Packet:
+    """One delimited frame (COBS bytes, without the 0x00) -> Packet; PacketError naming why not.
+
+    Checked in this order, so a counter says what was wrong: COBS, version byte, length field
+    against the bytes received (a dropped or added byte ends here), CRC.
+    """
+    try:
+        raw = cobs_decode(enc)
+    except CobsError as e:
+        raise PacketError("cobs", str(e)) from None
+    if not raw:
+        raise PacketError("length", "empty packet")
+    if raw[0] != VERSION_BYTE:
+        if (t := _v1_type(raw)) is not None:
+            raise PacketError("version", f"serial protocol v1 packet ({PacketType(t).name}) "
+                              f"refused: this end speaks v{PROTOCOL_VERSION}; the other end runs "
+                              "old software (reflash: make -C ros2_ws/src/owc_hw/firmware flash)",
+                              version=1)
+        if raw[0] >> 4 == VERSION_BYTE >> 4:
+            raise PacketError("version", f"serial protocol v{raw[0] & 0x0F} packet refused: "
+                              f"this end speaks v{PROTOCOL_VERSION}", version=raw[0] & 0x0F)
+        raise PacketError("version", f"first byte 0x{raw[0]:02x} is not the protocol "
+                          f"v{PROTOCOL_VERSION} version byte 0x{VERSION_BYTE:02x}")
+    if len(raw) < MIN_PACKET:
+        raise PacketError("length", f"{len(raw)} bytes, shorter than header + CRC ({MIN_PACKET})")
+    n, check = raw[1], raw[2]
+    if (n + check) & 0xFF or n > MAX_BODY:
+        raise PacketError("length", f"length field {n} / check 0x{check:02x} invalid "
+                          f"(need N <= {MAX_BODY} and N + check = 0 mod 256)")
+    if len(raw) != MIN_PACKET + n:
+        raise PacketError("length", f"length field says {n} body bytes, {len(raw) - MIN_PACKET} "
+                          "arrived (a byte lost or added)")
+    if crc16_ccitt_false(raw) != 0:   # CRC appended MSB first: the residue is 0
+        raise PacketError("crc", "CRC-16 mismatch")
+    return Packet(raw[3], raw[4], raw[HEADER:-2])
 
 
 @dataclass
@@ -124,9 +184,12 @@ class DecoderStats:
     packets_ok: int = 0
     crc_errors: int = 0
     cobs_errors: int = 0
-    length_errors: int = 0   # shorter than type+seq+CRC
+    length_errors: int = 0   # too short, or the length field disagrees with the bytes received
+    version_errors: int = 0  # first byte is not VERSION_BYTE (includes v1_packets)
+    v1_packets: int = 0      # of those: well-formed protocol v1 packets (old firmware/host)
     overflows: int = 0       # more than MAX_ENCODED bytes without a delimiter
     bytes_dropped: int = 0
+    last_error: str = ""     # why the last dropped frame was refused
 
 
 class PacketDecoder:
@@ -150,6 +213,7 @@ class PacketDecoder:
                 elif len(self._buf) >= self.max_encoded:
                     self.stats.overflows += 1
                     self.stats.bytes_dropped += len(self._buf) + 1
+                    self.stats.last_error = f"over {self.max_encoded} bytes without a 0x00"
                     self._buf.clear()
                     self._discarding = True
                 else:
@@ -166,21 +230,17 @@ class PacketDecoder:
 
     def _finish(self, enc: bytes) -> Packet | None:
         try:
-            raw = cobs_decode(enc)
-        except CobsError:
-            self.stats.cobs_errors += 1
-            self.stats.bytes_dropped += len(enc)
-            return None
-        if len(raw) < 4:
-            self.stats.length_errors += 1
-            self.stats.bytes_dropped += len(enc)
-            return None
-        if crc16_ccitt_false(raw) != 0:
-            self.stats.crc_errors += 1
-            self.stats.bytes_dropped += len(enc)
+            pkt = decode_frame(enc)
+        except PacketError as e:
+            s = self.stats
+            counter = f"{e.kind}_errors"        # crc_errors, cobs_errors, length_ or version_
+            setattr(s, counter, getattr(s, counter) + 1)
+            s.v1_packets += e.version == 1
+            s.bytes_dropped += len(enc)
+            s.last_error = str(e)
             return None
         self.stats.packets_ok += 1
-        return Packet(raw[0], raw[1], raw[2:-2])
+        return pkt
 
 
 # ---- bodies -------------------------------------------------------------------------------
@@ -222,16 +282,17 @@ class McuStats:
     tx_frames: int
     tx_skipped: int      # own slots where the frame would not fit the slot
     serial_ok: int
-    serial_errors: int   # COBS/CRC/length errors on the MCU's serial input
+    serial_errors: int   # COBS/version/length/CRC errors on the MCU's serial input
     deadman_trips: int
     tx_armed: bool       # a beacon is held and will be sent in the own slot
     reset_flags: int
     slot_index: int
     slot_count: int
     slot_ms: int
+    version_errors: int  # of serial_errors: packets of another protocol version (v1)
 
 
-_STATS = struct.Struct("<IHHHHHHHHBBBBH")
+_STATS = struct.Struct("<IHHHHHHHHBBBBHH")
 
 
 def parse_stats(pkt: Packet) -> McuStats:
@@ -241,6 +302,16 @@ def parse_stats(pkt: Packet) -> McuStats:
     f = list(_STATS.unpack(pkt.body))
     f[9] = bool(f[9] & 1)
     return McuStats(*f)
+
+
+def check_beacon_payload(payload: bytes) -> None:
+    """ValueError unless `payload` has the beacon's length and version (link/beacon.py)."""
+    if len(payload) != BEACON_LEN:
+        raise ValueError(f"beacon payload of {len(payload)} bytes; TX_BEACON takes exactly "
+                         f"{BEACON_LEN} (a version-{BEACON_VERSION} beacon)")
+    if payload[0] != BEACON_VERSION:
+        raise ValueError(f"beacon payload version {payload[0]}; TX_BEACON takes version "
+                         f"{BEACON_VERSION}")
 
 
 class SerialLike(Protocol):
@@ -275,8 +346,8 @@ class McuLink:
         return self.send(PacketType.SET_SLOT, set_slot_body(index, count, slot_ms))
 
     def tx_beacon(self, payload: bytes) -> int:
-        if not 1 <= len(payload) <= 64:
-            raise ValueError(f"beacon payload of {len(payload)} bytes outside 1..64")
+        """TX_BEACON; ValueError unless `payload` is a beacon (as the firmware checks too)."""
+        check_beacon_payload(payload)
         return self.send(PacketType.TX_BEACON, payload)
 
     def poll(self, max_bytes: int = 4096) -> list[Packet]:
