@@ -41,7 +41,11 @@ def load_sim2real(path: str) -> Optional[Sim2Real]:
     loader = getattr(sim2real, "load_model", None) or getattr(sim2real, "load", None)
     if loader is None:
         raise ParamError("parameter 'sim2real_model': owc_hw.sim2real has no load_model()")
-    return loader(path)
+    try:
+        return loader(path)
+    except ValueError as e:  # Sim2RealFormatError: garbage, damaged, other version
+        raise ParamError(f"parameter 'sim2real_model' = {path!r}: {e}; allowed a Sim2Real "
+                         "model file written by owc_hw.sim2real train, or '' (none)") from e
 
 
 class LineScanner:

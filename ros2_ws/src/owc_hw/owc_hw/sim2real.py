@@ -28,6 +28,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from owc_sim.safe_torch import TorchFileError, load_data
+
 from .sim2real_data import collect, load_pairs, resample, synthetic_run
 
 MODEL_FORMAT, MODEL_VERSION = "owc-sim2real", 1
@@ -120,12 +122,9 @@ def load_net(path):
     """(model, ModelConfig) of a model file; Sim2RealFormatError names what is wrong."""
     path = Path(path)
     try:
-        blob = torch.load(str(path), map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise Sim2RealFormatError(f"{path}: no such Sim2Real model file") from None
-    except Exception as e:  # noqa: BLE001 - pickle / zip errors of a foreign file
-        raise Sim2RealFormatError(f"{path}: not a Sim2Real model file ({type(e).__name__}: "
-                                  f"{e})") from None
+        blob = load_data(path, "Sim2Real model file")
+    except TorchFileError as e:
+        raise Sim2RealFormatError(str(e)) from None
     if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
         got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
         raise Sim2RealFormatError(f"{path}: format {got!r}, expected {MODEL_FORMAT!r}")

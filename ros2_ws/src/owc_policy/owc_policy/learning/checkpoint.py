@@ -18,7 +18,9 @@ from pathlib import Path
 from typing import Optional, Tuple, Union
 
 import torch
+from owc_sim.safe_torch import TorchFileError, load_data
 
+from .cli import user_errors
 from .config import ARCH_FIELDS, TrainConfig
 from .features import EnvSpec
 from .policy import Policy
@@ -60,9 +62,15 @@ def save(path: Union[str, Path], cfg: TrainConfig, spec: EnvSpec, policy: Policy
 
 def read(path: Union[str, Path]) -> dict:
     f = _file(path)
+    if not str(path):
+        raise CheckpointError("no checkpoint given: pass a checkpoint directory (holding "
+                              f"{FILE}) or a .pt file")
     if not f.exists():
         raise CheckpointError(f"no checkpoint at {f}")
-    blob = torch.load(f, map_location="cpu", weights_only=False)
+    try:
+        blob = load_data(f, "owc checkpoint")
+    except TorchFileError as e:
+        raise CheckpointError(f"{e}; re-export it or point at another file") from None
     if not isinstance(blob, dict) or "format_version" not in blob:
         raise CheckpointError(f"{f} is not an owc checkpoint (no format_version)")
     if blob["format_version"] != FORMAT_VERSION:
@@ -145,6 +153,11 @@ def main(argv=None) -> None:
     p.add_argument("src")
     p.add_argument("dst", nargs="?")
     a = p.parse_args(argv)
+    with user_errors(p.prog):
+        _run(p, a)
+
+
+def _run(p, a) -> None:
     if a.cmd == "export":
         if not a.dst:
             p.error("export needs DST")

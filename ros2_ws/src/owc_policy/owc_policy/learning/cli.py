@@ -3,11 +3,13 @@ from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import inspect
+import sys
 import textwrap
 import typing
 from dataclasses import MISSING, fields
-from typing import Dict, Optional
+from typing import Dict, Iterator, Optional
 
 
 def field_docs(cls) -> Dict[str, str]:
@@ -62,3 +64,22 @@ def parse(cls, argv=None, description: Optional[str] = None, extra=None):
     if extra:
         return obj, ns
     return obj
+
+
+@contextlib.contextmanager
+def user_errors(prog: str) -> Iterator[None]:
+    """Errors the user can fix (a bad checkpoint or model file, a path that cannot be written)
+    become one line ``prog: error: ...`` and exit 2, as argparse does for a bad flag; bugs
+    keep their traceback."""
+    from .checkpoint import CheckpointError
+    try:
+        yield
+    except CheckpointError as e:
+        fail(prog, str(e))
+    except OSError as e:  # an unwritable --out, a missing input file
+        fail(prog, f"{e.filename}: {e.strerror}" if e.filename else str(e))
+
+
+def fail(prog: str, msg: str) -> None:
+    print(f"{prog}: error: {msg}", file=sys.stderr)
+    raise SystemExit(2)

@@ -25,7 +25,7 @@ import torch
 from tqdm import tqdm
 
 from .checkpoint import load
-from .config import TrainConfig
+from .config import COMMS, TrainConfig
 from .policy import Policy
 
 
@@ -118,19 +118,33 @@ class EvalArgs:
     out: Optional[str] = None
     """Also write the JSON result to this file."""
 
+    def __post_init__(self) -> None:  # errors in the flags' words (cli.parse -> exit 2)
+        if not self.checkpoint:
+            raise ValueError("--checkpoint is required: a checkpoint directory (holding "
+                             "checkpoint.pt) or a .pt file")
+        for name in ("episodes", "batch_size"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be an integer >= 1")
+        if self.comm is not None and self.comm not in COMMS:
+            raise ValueError(f"--comm={self.comm!r}: must be one of {', '.join(COMMS)}")
+
 
 def main(argv=None) -> dict:
-    from .cli import parse
+    from .cli import parse, user_errors
     args = parse(EvalArgs, argv, "Evaluate an owc checkpoint")
     torch.set_num_threads(1)
-    cfg, _, policy, _ = load(args.checkpoint)
-    res = evaluate(policy, cfg, args.episodes, args.batch_size, args.seed, args.comm,
-                   args.progress)
-    res["checkpoint"] = args.checkpoint
-    line = json.dumps(res, sort_keys=True)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(line + "\n")
+    with user_errors("evaluate"):
+        cfg, _, policy, _ = load(args.checkpoint)
+        if args.out:  # refuse an unwritable --out before the (long) evaluation, not after
+            open(args.out, "a").close()
+        res = evaluate(policy, cfg, args.episodes, args.batch_size, args.seed, args.comm,
+                       args.progress)
+        res["checkpoint"] = args.checkpoint
+        line = json.dumps(res, sort_keys=True)
+        if args.out:
+            with open(args.out, "w") as fh:
+                fh.write(line + "\n")
     print(line)
     return res
 

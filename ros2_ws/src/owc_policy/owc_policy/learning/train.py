@@ -199,14 +199,18 @@ def _mean(xs) -> float:
 
 
 def main(argv: Optional[List[str]] = None) -> Dict:
-    from .cli import parse
+    from .cli import parse, user_errors
 
     def extra(p):
         p.add_argument("--resume", action="store_true", help="continue runs/<name>/checkpoint")
         p.add_argument("--final-eval-episodes", type=int, default=1000,
                        help="episodes of the evaluation written to summary.json (0 = none)")
     cfg, ns = parse(TrainConfig, argv, "Train an owc policy", extra)
-    summary = train(cfg, resume=ns.resume, final_eval_episodes=ns.final_eval_episodes)
+    if ns.final_eval_episodes < 0:
+        from .cli import fail
+        fail("train", f"--final-eval-episodes={ns.final_eval_episodes}: must be >= 0")
+    with user_errors("train"):  # a bad --resume checkpoint, an unwritable --runs-dir
+        summary = train(cfg, resume=ns.resume, final_eval_episodes=ns.final_eval_episodes)
     print(json.dumps(summary, sort_keys=True))
     return summary
 

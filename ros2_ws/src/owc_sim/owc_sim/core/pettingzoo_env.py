@@ -1,7 +1,9 @@
 """PettingZoo ParallelEnv over one env of the batched core (B = 1), gymnasium spaces.
 
 Observations are dicts of float32 numpy arrays with the Observation fields minus the batch and
-agent axes (heard as 0/1 floats). Episodes end by truncation at max_steps.
+agent axes (heard as 0/1 floats). Episodes end by truncation at max_steps (``max_cycles`` is
+accepted as MPE spells it); ``step`` after the end raises until ``reset``. ``render_mode =
+"rgb_array"`` makes ``render()`` return the core renderer's frame [H, W, 3] uint8.
 """
 from __future__ import annotations
 
@@ -19,10 +21,19 @@ from .env import make_env
 
 
 class OwcParallelEnv(ParallelEnv):
-    metadata = {"name": "owc_v0", "render_modes": []}
+    metadata = {"name": "owc_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
 
-    def __init__(self, cfg: Optional[EnvConfig] = None, **options) -> None:
+    def __init__(self, cfg: Optional[EnvConfig] = None, render_mode: Optional[str] = None,
+                 max_cycles: Optional[int] = None, **options) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode={render_mode!r}: allowed None or "
+                             f"{self.metadata['render_modes']}")
+        if cfg is not None and options:
+            raise ValueError(f"pass either cfg or EnvConfig options, not both: {sorted(options)}")
         cfg = cfg if cfg is not None else EnvConfig(**options)
+        if max_cycles is not None:  # MPE's name for the episode length
+            cfg = dataclasses.replace(cfg, max_steps=max_cycles)
+        self.render_mode = render_mode
         self.cfg = dataclasses.replace(cfg, batch_size=1)
         self.env = make_env(self.cfg)
         self.possible_agents = [n for n in self.env.entity_names[:self.env.n_agents]]
@@ -55,14 +66,30 @@ class OwcParallelEnv(ParallelEnv):
             self.env.generator.manual_seed(seed)
         self.agents = list(self.possible_agents)
         obs = self.env.reset()
+        self._last_obs = obs
         return self._split(obs), {name: {} for name in self.agents}
 
-    def step(self, actions: Dict[str, np.ndarray]):
-        act = torch.zeros(1, self.env.n_agents, 2)
+    def _action_tensor(self, actions: Dict[str, np.ndarray]) -> torch.Tensor:
+        unknown = sorted(set(actions) - set(self.possible_agents))
+        if unknown:
+            raise ValueError(f"actions for unknown agents {unknown}; agents are "
+                             f"{self.possible_agents}")
+        act = torch.zeros(1, self.env.n_agents, 2)  # missing agents stand still (s = 0)
         for i, name in enumerate(self.possible_agents):
             if name in actions:
-                act[0, i] = torch.as_tensor(np.asarray(actions[name], np.float32))
-        obs, reward, done, info = self.env.step(act)
+                a = np.asarray(actions[name], np.float32).reshape(-1)
+                if a.shape != (2,) or not np.isfinite(a).all():
+                    raise ValueError(f"action of {name} must be 2 finite numbers "
+                                     f"(theta rad, s m), got {actions[name]!r}")
+                act[0, i] = torch.as_tensor(a)
+        return act
+
+    def step(self, actions: Dict[str, np.ndarray]):
+        if not self.agents:
+            raise RuntimeError("step() after the episode ended (all agents truncated): call "
+                               "reset() first")
+        obs, reward, done, info = self.env.step(self._action_tensor(actions))
+        self._last_obs = obs
         names = self.agents
         trunc = bool(done[0])
         inf = {k: float(v[0]) for k, v in info.items()}
@@ -73,7 +100,17 @@ class OwcParallelEnv(ParallelEnv):
             self.agents = []
         return out
 
+    def render(self) -> Optional[np.ndarray]:
+        if self.render_mode is None:
+            return None
+        from .render import draw_frame  # matplotlib only when rendering
+        return draw_frame(self.env, self._last_obs, int(self.env.world.steps[0]))
 
-def parallel_env(**options) -> OwcParallelEnv:
+    def close(self) -> None:
+        pass
+
+
+def parallel_env(render_mode: Optional[str] = None, max_cycles: Optional[int] = None,
+                 **options) -> OwcParallelEnv:
     """PettingZoo-style constructor: parallel_env(task="predator_prey", comm="owc", ...)."""
-    return OwcParallelEnv(EnvConfig(**options))
+    return OwcParallelEnv(render_mode=render_mode, max_cycles=max_cycles, **options)

@@ -85,8 +85,14 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
     if args.out.suffix.lower() not in (".gif", ".png"):
         p.error("--out must end in .gif or .png")
+    if args.steps < 1:
+        p.error(f"--steps={args.steps}: must be an integer >= 1")
+    try:  # an unwritable --out is refused before the episode runs
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.open("ab").close()
+    except OSError as e:
+        p.error(f"--out={args.out}: cannot write there ({e.strerror})")
     frames = run_episode(args.task, args.comm, args.seed, args.steps)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(f) for f in frames]
     if args.out.suffix.lower() == ".gif":
         images[0].save(args.out, save_all=True, append_images=images[1:], duration=400, loop=0)
