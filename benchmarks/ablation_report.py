@@ -19,6 +19,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 from grid_report import curve  # noqa: E402
+from machine import machine_info, machine_line  # noqa: E402
 
 
 def main() -> None:
@@ -60,8 +61,10 @@ def main() -> None:
     fig.tight_layout()
     fig.savefig(out.with_suffix(".png"), dpi=110)
     print("\n".join(lines))
-    print(json.dumps({label: (curves[label][-1] if curves[label] else None)
-                      for label, _ in runs}))
+    # a report of finished runs: the machine line says where it was made, not what they cost
+    print(machine_line())
+    print(json.dumps({**{label: (curves[label][-1] if curves[label] else None)
+                         for label, _ in runs}, "machine": machine_info()}))
 
 
 if __name__ == "__main__":

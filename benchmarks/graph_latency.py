@@ -21,6 +21,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from machine import machine_info, machine_line  # noqa: E402
 
 
 def percentile(xs, q):
@@ -38,6 +40,7 @@ def main() -> dict:
     ap.add_argument("--rate", type=float, default=10.0)
     ap.add_argument("--checkpoint", default="")
     a = ap.parse_args()
+    machine = machine_info()  # before the graph's processes add their load
     from ros_helpers import claim_domain, require_ros_env
     require_ros_env()
     claim_domain()
@@ -86,8 +89,9 @@ def main() -> dict:
         bad = stop_all(procs)
         node.destroy_node()
         rclpy.try_shutdown()
-    res = {"robots": a.robots, "rate_hz": a.rate, "seconds": a.seconds,
+    res = {"machine": machine, "robots": a.robots, "rate_hz": a.rate, "seconds": a.seconds,
            "checkpoint": str(ckpt), "mlp_hidden": cfg["mlp_hidden"], "goal_p99_ms": 25.0}
+    print(machine_line() + " (at the start; every node its own process)")
     print(f"scan -> cmd latency, {a.robots} robots, realtime {a.rate:g} Hz, {a.seconds:g} s, "
           f"checkpoint {ckpt}")
     worst = 0.0

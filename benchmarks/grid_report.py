@@ -172,9 +172,13 @@ def write_csv(rows: List[Dict], path: Path) -> None:
             w.writerow(r)
 
 
-def write_outputs(rows: List[Dict], args, command: str) -> None:
-    res_dir, runs = REPO / "results", REPO / "runs" / "grid"
-    res_dir.mkdir(exist_ok=True)
+def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = None,
+                  res_dir: Optional[Path] = None) -> None:
+    """table1.md, grid.csv, fig6.png, learning_curves.png into ``res_dir`` (default results/)
+    from the cells of ``runs`` (default runs/grid)."""
+    runs = runs or REPO / "runs" / "grid"
+    res_dir = res_dir or REPO / "results"
+    res_dir.mkdir(parents=True, exist_ok=True)
     write_csv(rows, res_dir / "grid.csv")
     agg = aggregate(rows)
     ref_eps = getattr(args, "ref_episodes", 10_000)

@@ -10,11 +10,18 @@ Grids (every cell = one training run + one batched evaluation of its final check
   with {vc, base} (shared with Table I), the adversarial tasks with the paper's two cases:
   both teams with vc ("both vc") and only the adversary with vc ("adv vc": good team base).
 
-Runs go to runs/grid/<cell>/ (train + eval.json); finished cells are skipped, so the command
-can be re-run to resume. ``--jobs`` runs execute at once, one torch thread each.
+Runs go to runs/grid/<cell>/ (``--runs-dir``; train + eval.json); finished cells are skipped,
+so the command can be re-run to resume. ``--jobs`` runs execute at once, one torch thread each.
 ``--only table1|fig6|main`` (and ``--comms``, ``--methods``) restrict the grid; ``--report``
 only rebuilds the outputs (benchmarks/grid_report.py: from every finished cell under
-runs/grid, with the random and scripted reference rows).
+the runs directory, with the random and scripted reference rows).
+
+On Ray (``--ray``; needs .venv-bench from scripts/bench_env.sh): every cell is one task of
+1 CPU (and ``--gpus-per-cell``), on a local Ray of ``--jobs`` CPUs or on the cluster at
+``--address`` (docs/RAY.md); the same cells are skipped, the same files written:
+
+    .venv-bench/bin/python benchmarks/paper_grid.py --ray --jobs 2 --steps 60000
+    .venv-bench/bin/python benchmarks/paper_grid.py --ray --address auto --steps 200000
 """
 from __future__ import annotations
 
@@ -25,19 +32,21 @@ import shlex
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Dict, List
+from typing import Dict, List, Tuple
 
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 from grid_report import ALGOS, COMMS, is_main, write_outputs  # noqa: E402
+from grid_runners import GridProgress, import_ray, ray_init, run_local, run_ray  # noqa: E402
+from machine import machine_info, machine_line  # noqa: E402
 PY = sys.executable
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1",
        "PYTHONPATH": os.pathsep.join([str(REPO / "ros2_ws" / "src" / p)
                                       for p in ("owc_sim", "owc_policy")]
                                      + [os.environ.get("PYTHONPATH", "")])}
+
 
 def cells(only: str) -> List[Dict]:
     out = []
@@ -68,13 +77,32 @@ def cell_name(c: Dict, seed: int) -> str:
     return f"{c['task']}_{c['algo']}_{c['comm']}_{c['method']}{adv}_s{seed}"
 
 
+def cell_done(runs: Path, name: str) -> bool:
+    """The one test of 'finished' for every runner: eval.json is written last."""
+    return (runs / name / "eval.json").exists()
+
+
+def plan(jobs: List[Tuple[Dict, int]], runs: Path) -> Tuple[List[Tuple[Dict, int]], int]:
+    """(the cells still to run, in order; how many are finished already)."""
+    todo = [(c, s) for c, s in jobs if not cell_done(runs, cell_name(c, s))]
+    return todo, len(jobs) - len(todo)
+
+
+def _run(cmd: List[str], log, what: str) -> None:
+    # The progress line names the cell and its log, not the whole command line.
+    rc = subprocess.run(cmd, env=ENV, cwd=REPO, stdout=log, stderr=subprocess.STDOUT).returncode
+    if rc != 0:
+        raise RuntimeError(f"{what} exited with {rc}, see {log.name}")
+
+
 def run_cell(c: Dict, seed: int, args) -> Dict:
+    """Train one cell (resuming its checkpoint if any), evaluate it, write its eval.json."""
     name = cell_name(c, seed)
     steps = args.main_steps if (is_main(c) and args.main_steps) else args.steps
     episodes = args.main_episodes if (is_main(c) and args.main_episodes) else args.episodes
-    runs = REPO / "runs" / "grid"
+    runs = Path(args.runs_dir)
     ev = runs / name / "eval.json"
-    if ev.exists():
+    if cell_done(runs, name):  # finished by another invocation since plan() looked
         return json.loads(ev.read_text())
     cmd = [PY, "-m", "owc_policy.learning.train", "--task", c["task"], "--algo", c["algo"],
            "--comm", c["comm"], "--method", c["method"], "--steps", str(steps),
@@ -87,13 +115,12 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
         cmd += ["--resume"]
     t0 = time.time()
     (runs / name).mkdir(parents=True, exist_ok=True)
-    log = open(runs / name / "train.log", "a")
-    subprocess.run(cmd, check=True, env=ENV, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
-    train_s = time.time() - t0
-    subprocess.run([PY, "-m", "owc_policy.learning.evaluate", "--checkpoint",
-                    str(runs / name / "checkpoint"), "--episodes", str(episodes),
-                    "--progress", "false", "--out", str(ev)], check=True, env=ENV, cwd=REPO,
-                   stdout=log, stderr=subprocess.STDOUT)
+    with open(runs / name / "train.log", "a") as log:
+        _run(cmd, log, f"{name}: training")
+        train_s = time.time() - t0
+        _run([PY, "-m", "owc_policy.learning.evaluate", "--checkpoint",
+              str(runs / name / "checkpoint"), "--episodes", str(episodes),
+              "--progress", "false", "--out", str(ev)], log, f"{name}: evaluation")
     res = json.loads(ev.read_text())
     summ = runs / name / "summary.json"  # the run's own wall time, summed over resumes
     if summ.exists():
@@ -109,7 +136,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--steps", type=int, default=200_000)
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
-    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--jobs", type=int, default=2,
+                   help="cells at once (with --ray and no --address: the local Ray's CPUs)")
     p.add_argument("--episodes", type=int, default=10_000)
     p.add_argument("--main-steps", type=int, default=None,
                    help="steps of the 6 MADDPG simple_spread cells (default --steps)")
@@ -126,31 +154,74 @@ def main() -> None:
     p.add_argument("--train-args", default="",
                    help="extra arguments for every cell's owc_policy.learning.train")
     p.add_argument("--report", action="store_true", help="only rebuild the outputs")
+    p.add_argument("--no-report", action="store_true",
+                   help="only run the cells (no results/ outputs, no reference rows)")
+    p.add_argument("--runs-dir", type=Path, default=REPO / "runs" / "grid",
+                   help="where the cells' run directories go (default runs/grid)")
+    p.add_argument("--results-dir", type=Path, default=REPO / "results",
+                   help="where table1.md, grid.csv and the figures go (default results/)")
+    p.add_argument("--ray", action="store_true",
+                   help="run every cell as a Ray task (needs scripts/bench_env.sh)")
+    p.add_argument("--address", default=None,
+                   help="with --ray: join this Ray cluster ('auto' = the one started on this "
+                        "node by `ray start`) instead of starting a local one")
+    p.add_argument("--gpus-per-cell", type=float, default=0.0,
+                   help="with --ray: GPUs each cell's task declares (0 = CPU only)")
     p.add_argument("--command", default=None, help="command line to record in table1.md")
     args = p.parse_args()
+    if (args.address or args.gpus_per_cell) and not args.ray:
+        p.error("--address and --gpus-per-cell need --ray")
+    if args.report and args.no_report:
+        p.error("--report and --no-report exclude each other")
+    args.runs_dir = args.runs_dir.resolve()  # Ray workers do not share the driver's cwd
+    ray = import_ray() if args.ray and not args.report else None
     command = args.command or "python benchmarks/paper_grid.py " + shlex.join(sys.argv[1:])
     pick = "all" if args.only == "main" else args.only
     jobs = [(c, s) for s in args.seeds for c in cells(pick)
             if (args.only != "main" or is_main(c)) and c["comm"] in args.comms
             and c["method"] in args.methods]
     jobs.sort(key=lambda j: (not is_main(j[0]), j[1]))  # the claims' cells first
+    machine = machine_info(1)
+    print(machine_line(1) + " (each cell: one training process, 1 torch and 1 numba thread)",
+          flush=True)
+    failed: List[str] = []
+    t0 = time.time()
     if not args.report:
-        with ThreadPoolExecutor(args.jobs) as ex:
-            futs = [ex.submit(run_cell, c, s, args) for c, s in jobs]
-        failed = [f.exception() for f in futs if f.exception() is not None]
-        for e in failed:
-            print(f"cell failed: {e}", flush=True)
-    # the outputs always cover every finished cell under runs/grid (all seeds, all runs)
+        todo, skipped = plan(jobs, args.runs_dir)
+        slots = args.jobs
+        if todo and ray is not None:  # (with nothing left to run, no Ray is started)
+            slots = ray_init(ray, args)
+        progress = GridProgress(len(jobs), skipped, slots)
+        where = f"on {'Ray' if ray else 'local processes'}, {slots} at once"
+        print(progress.line(f"{len(todo)} to run {where}" if todo else "nothing to run"),
+              flush=True)
+        if todo and ray is not None:
+            run_ray(todo, args, cell_name, progress, ray)
+            ray.shutdown()
+        elif todo:
+            run_local(todo, args, run_cell, cell_name, progress)
+        failed = progress.failed
+        for name in failed:
+            print(f"cell failed: {name} (log: {args.runs_dir / name / 'train.log'})", flush=True)
+    wall_s = round(time.time() - t0, 1)
+    if args.no_report:
+        print(json.dumps({"cells": len(jobs), "failed": len(failed), "wall_s": wall_s,
+                          "machine": machine}))
+        raise SystemExit(1 if failed else 0)
+    # the outputs always cover every finished cell under runs_dir (all seeds, all runs)
     rows: List[Dict] = [json.loads(p.read_text())
-                        for p in sorted((REPO / "runs" / "grid").glob("*/eval.json"))]
+                        for p in sorted(args.runs_dir.glob("*/eval.json"))]
     rows = [r for r in rows if "seed" in r]
     for r in rows:
         r.setdefault("adv_method", None)
         if r["task"] == "simple_spread" or r.get("adv_method") == r.get("method") and \
                 r["task"] == "simple_spread":
             r["adv_method"] = None
-    write_outputs(rows, args, command)
-    print(json.dumps({"cells": len(rows)}))
+    write_outputs(rows, args, command, runs=args.runs_dir, res_dir=args.results_dir)
+    print(json.dumps({"cells": len(rows), "failed": len(failed), "wall_s": wall_s,
+                      "machine": machine}))
+    if failed:
+        raise SystemExit(1)
 
 
 if __name__ == "__main__":

@@ -29,6 +29,9 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import torch  # noqa: E402
 
+sys.path.insert(0, str(REPO / "benchmarks"))
+from machine import machine_info, machine_line  # noqa: E402
+
 
 @torch.no_grad()
 def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
@@ -86,10 +89,13 @@ def main() -> None:
     else:
         from owc_policy.learning.checkpoint import load
         cfg, _, policy, _ = load(args.checkpoint)
+    print(machine_line(1), flush=True)
+    machine = machine_info(1)
     out = diagnose(policy, cfg, args.episodes, args.seed)
     for k, v in out.items():
         print(f"{k:12s} {v:6.1f} %")
-    print(json.dumps({"checkpoint": args.checkpoint or f"scripted/{args.scripted}", **out},
+    print(json.dumps({"checkpoint": args.checkpoint or f"scripted/{args.scripted}",
+                      "machine": machine, **out},
                      sort_keys=True))
 
 

@@ -10,16 +10,17 @@ of --seconds each (the machine is shared: single runs are noisy). Goals printed:
 10x mpe2_b1, owc_b1024 >= vmas_b1024 at each thread count. Last line: one JSON object; keys
 without a suffix are the 1-thread figures, ``_t<N>`` the N-thread ones.
 
-    .venv/bin/python benchmarks/sim_throughput.py [--seconds 2] [--repeats 3] [--threads N]
+    .venv-bench/bin/python benchmarks/sim_throughput.py [--seconds 2] [--repeats 3] [--threads N]
         [--markdown results/sim_throughput.md]
+
+The peers live in .venv-bench (scripts/bench_env.sh, run by ``make bench``); under .venv they
+print "could not run" with the reason.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
-import os
-import platform
 import statistics
 import sys
 import time
@@ -29,6 +30,8 @@ import numba
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ros2_ws" / "src" / "owc_sim"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine import machine_info, machine_line  # noqa: E402
 from owc_sim.core import EnvConfig, kernels, make_env  # noqa: E402
 
 
@@ -101,8 +104,8 @@ def set_threads(n: int) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--seconds", type=float, default=2.0)
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--seconds", type=float, default=2.0, help="length of one timed run")
+    p.add_argument("--repeats", type=int, default=3, help="timed runs per figure (median)")
     p.add_argument("--threads", type=int, default=numba.config.NUMBA_NUM_THREADS,
                    help="threads of the second round (default: every core numba sees)")
     p.add_argument("--markdown", type=Path, default=None,
@@ -117,12 +120,13 @@ def main() -> None:
     print(f"torch {torch.__version__}, numba {numba.__version__} "
           f"(up to {args.threads} threads), "
           f"numba kernels: {kernels.HAVE_NUMBA}")
-    res: dict = {}
+    res: dict = {"machine": machine_info(args.threads)}  # the load before our own runs
     rounds = [1] + ([args.threads] if args.threads > 1 else [])
     for threads in rounds:
         set_threads(threads)
         sfx = "" if threads == 1 else f"_t{threads}"
         print(f"-- {threads} thread(s)")
+        print(machine_line(threads))
         for b in (1, 64, 1024, 4096):
             res[f"owc_b{b}{sfx}"] = median(lambda: bench_owc(b, args.seconds))
             print(f"owc_sim simple_spread OWC B={b:5d}: {res[f'owc_b{b}{sfx}']:>10} env-steps/s")
@@ -169,10 +173,12 @@ def write_markdown(path: Path, res: dict, rounds: list, verdicts: list, args) ->
     for label, key in names:
         cells = [cell(key + ("" if t == 1 else f"_t{t}")) for t in rounds]
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
-    cmd = (f".venv/bin/python benchmarks/sim_throughput.py --seconds {args.seconds:g} "
+    cmd = (f".venv-bench/bin/python benchmarks/sim_throughput.py --seconds {args.seconds:g} "
            f"--repeats {args.repeats} --threads {args.threads} --markdown {path}")
-    text = ["# Simulator throughput", "", f"Made by `{cmd}` on {platform.node()} "
-            f"({os.cpu_count()} cores, {platform.processor() or platform.machine()}); each "
+    m = res["machine"]
+    text = ["# Simulator throughput", "", f"Made by `{cmd}` on {m['host']} "
+            f"({m['cores']} cores, {m['cpu']}; load {m['load_1m']} / {m['load_5m']} / "
+            f"{m['load_15m']} at the start); each "
             f"figure the median of {args.repeats} runs of {args.seconds:g} s. simple_spread, "
             "N = 3, OWC links, 64-pixel scans over 100 deg for every agent every step, resets "
             "every 20 steps.", ""] + rows + ["", *[f"- {v}" for v in verdicts], ""]

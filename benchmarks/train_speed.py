@@ -33,6 +33,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import torch  # noqa: E402
 
 from grid_report import curve, last_band, steps_to  # noqa: E402
+from machine import machine_info, machine_line  # noqa: E402
 from owc_policy.learning.config import TrainConfig  # noqa: E402
 from owc_policy.learning.evaluate import evaluate  # noqa: E402
 from owc_policy.learning.train import train  # noqa: E402
@@ -68,8 +69,8 @@ def main() -> None:
                    help="report this finished run directory instead of training one")
     args = p.parse_args()
     torch.set_num_threads(1)
-    print(f"machine: {os.cpu_count()} cores, torch {torch.__version__}, 1 thread, "
-          f"load {os.getloadavg()[0]:.2f}", flush=True)
+    machine = machine_info(1)  # the load before this run adds its own
+    print(machine_line(1) + f", torch {torch.__version__}", flush=True)
     costs = step_costs()
     print(f"update {costs['update_s'] * 1e3:.1f} ms, act {costs['act_s'] * 1e3:.1f} ms",
           flush=True)
@@ -92,7 +93,7 @@ def main() -> None:
     pts = curve(run_dir)
     print(f"eval: {args.episodes} episodes in {eval_s:.1f} s, success {res['success_rate']:.1f}%"
           f" (0.2 m {res['success_r02']:.1f}%)", flush=True)
-    out = {**costs, "run": str(run_dir), "train_env_steps": summary["env_steps"],
+    out = {**costs, "machine": machine, "run": str(run_dir), "train_env_steps": summary["env_steps"],
            "train_wall_s": round(summary["train_wall_s"], 1),
            "train_within_3600s": summary["train_wall_s"] <= 3600.0,
            "success_rate": round(res["success_rate"], 2), "ci95": round(res["ci95"], 2),

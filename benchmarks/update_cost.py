@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -28,6 +27,8 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import torch  # noqa: E402
 
+sys.path.insert(0, str(REPO / "benchmarks"))
+from machine import machine_info, machine_line  # noqa: E402
 from owc_policy.learning.config import TrainConfig  # noqa: E402
 
 
@@ -103,9 +104,8 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"torch {torch.__version__}, 1 thread, load {os.getloadavg()[0]:.2f}", flush=True)
-    out = {}
+    print(machine_line(1) + f", torch {torch.__version__}", flush=True)
+    out: dict = {"machine": machine_info(1)}
     rows = []
     for batch in args.batch:
         for amp in (False, True):
