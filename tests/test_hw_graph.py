@@ -55,8 +55,7 @@ def _reset(node, dirs):
 
 
 def test_graph_delivers_only_in_view_pairs(hw_graph, ros_node):
-    from owc_msgs.msg import OwcFrame
-    from std_msgs.msg import UInt8MultiArray
+    from owc_msgs.msg import OwcFrame, OwcLinks
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     rx = {0: [], 1: []}
@@ -64,7 +63,7 @@ def test_graph_delivers_only_in_view_pairs(hw_graph, ros_node):
         ros_node.create_subscription(OwcFrame, f"/robot{k}/owc/rx",
                                      lambda m, k=k: rx[k].append(m), QOS)
     links = []
-    ros_node.create_subscription(UInt8MultiArray, "/owc/links", lambda m: links.append(list(m.data)),
+    ros_node.create_subscription(OwcLinks, "/owc/links", lambda m: links.append(list(m.heard)),
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                             durability=DurabilityPolicy.TRANSIENT_LOCAL))
     bea = Beacons(ros_node)

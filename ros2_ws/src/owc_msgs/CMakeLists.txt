@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RobotPose.msg"
   "msg/MoveCommand.msg"
   "msg/EpisodeStatus.msg"
+  "msg/OwcLinks.msg"
   "srv/ResetWorld.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )

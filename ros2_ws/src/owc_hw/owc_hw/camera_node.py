@@ -5,7 +5,8 @@
 The source (owc_hw.camera_source) is a V4L2 device index or path, a video file / image
 sequence, or "picamera2" on a Raspberry Pi. A source that cannot give a frame stops the node
 at start (exit 2, the message names the source); the end of a file with loop:=false ends it
-cleanly (exit 0); a device that drops frames later is reported and retried.
+cleanly (exit 0); a device that drops frames later is reported and retried. A frame that is
+not [H, W, 3] uint8 is dropped and counted on ``diagnostics`` (the node has no input topics).
 """
 from __future__ import annotations
 
@@ -42,6 +43,9 @@ def make_node():
     from rclpy.node import Node
     from sensor_msgs.msg import Image
 
+    from owc_sim import validate as v
+    from owc_sim.node_io import Guard, steady_clock
+
     class CameraNode(Node):
         def __init__(self) -> None:
             super().__init__("camera")
@@ -51,9 +55,10 @@ def make_node():
             except CameraError as e:
                 raise ParamError(f"parameter 'source' = {self.p.source!r}: {e}") from e
             self.pub = self.create_publisher(Image, "camera/image", 10)
-            self.Image = Image
+            self.Image, self.v = Image, v
+            self.guard = Guard(self)
             self.count = 0
-            self.create_timer(1.0 / self.p.rate_hz, self.tick)
+            self.create_timer(1.0 / self.p.rate_hz, self.tick, clock=steady_clock())
             self.get_logger().info(f"camera {self.p.source!r} at {self.p.rate_hz} Hz")
 
         def tick(self) -> None:
@@ -64,6 +69,9 @@ def make_node():
                     self.get_logger().info(f"{e}: done")
                     raise Finished(str(e)) from e
                 self.get_logger().warn(str(e), throttle_duration_sec=5.0)
+                return
+            frame = self.guard.take("source", self.v.check_rgb_frame, frame)
+            if frame is None:
                 return
             h, w, _ = frame.shape
             msg = self.Image(height=h, width=w, encoding="rgb8", is_bigendian=0, step=w * 3,

@@ -1,12 +1,16 @@
 """Line-scan node, one per robot: ``camera/image`` (sensor_msgs/Image) -> ``scan`` (LineScan).
 
 Takes the configured row (owc_hw.linescan_core), then the Sim2Real CNN when ``sim2real_model``
-is set. ``LineScan.view_direction`` is the latest ``pose``'s (NaN before the first pose); the
-header is the image's, so the stamp names the state the scan shows.
+is set. ``LineScan.view_direction`` is the latest ``pose``'s (0 before the first pose: nothing
+non-finite leaves a node); the header is the image's, so the stamp names the state the scan
+shows. Images and poses are checked (owc_sim.validate); a bad one is dropped and counted on
+``diagnostics``, and so is a scan the Sim2Real model makes non-finite.
 """
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from owc_sim.node_params import declare, robot_index, run_node
 
@@ -15,9 +19,11 @@ from .linescan_core import LineScanner, LineScanParams
 
 def make_node():
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from owc_msgs.msg import LineScan, RobotPose
     from sensor_msgs.msg import Image
+
+    from owc_sim import validate as v
+    from owc_sim.node_io import Guard, graph_qos
 
     class LineScanNode(Node):
         def __init__(self) -> None:
@@ -25,24 +31,29 @@ def make_node():
             self.p = declare(self, LineScanParams)
             self.robot = robot_index(self, self.p.robot_id)
             self.scanner = LineScanner(self.p)
-            self.view_dir = math.nan
-            qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-            self.pub = self.create_publisher(LineScan, "scan", qos)
-            self.create_subscription(Image, "camera/image", self.on_image, qos)
-            self.create_subscription(RobotPose, "pose", self.on_pose, qos)
-            self.LineScan = LineScan
+            self.view_dir = 0.0
+            self.guard = Guard(self)
+            self.pub = self.create_publisher(LineScan, "scan", graph_qos())
+            self.guard.subscribe(Image, "camera/image", self.on_image)
+            self.guard.subscribe(RobotPose, "pose", self.on_pose)
+            self.LineScan, self.v = LineScan, v
             self.get_logger().info(f"robot {self.robot}: row {self.p.row}, sim2real "
                                    f"{self.p.sim2real_model or 'none'}")
 
         def on_pose(self, m) -> None:
-            self.view_dir = m.view_direction
+            vd = self.guard.take("pose", self.v.check_view_direction, m, self.robot)
+            if vd is not None:
+                self.view_dir = vd
 
         def on_image(self, m) -> None:
+            if self.guard.take("camera/image", self.v.check_image, m, self.p.row) is None:
+                return
             try:
                 scan = self.scanner.scan(bytes(m.data), m.height, m.width, m.step, m.encoding)
-            except ValueError as e:
-                self.get_logger().warn(f"image dropped: {e}", throttle_duration_sec=5.0)
-                return
+            except ValueError as e:        # what image_codec refuses beyond the checks
+                return self.guard.drop("camera/image", "data", str(e))
+            if not np.isfinite(scan).all():
+                return self.guard.drop("out/scan", "rgb", "Sim2Real gave a non-finite scan")
             out = self.LineScan(robot_id=self.robot, fov=math.radians(self.p.fov_deg),
                                 view_direction=float(self.view_dir), width=m.width,
                                 rgb=scan.reshape(-1).tolist(),

@@ -2,7 +2,7 @@
 
 Starts the simavr harness (owc_hw.mcu_bridge.Harness: one simulated ATmega328P per robot
 running the real OWC firmware, UART K on a pty symlinked at ``<links_dir>/robotK``) and drives
-its optical gates from the sim node's ``owc/links`` (std_msgs/UInt8MultiArray, heard[rx, tx],
+its optical gates from the sim node's ``owc/links`` (owc_msgs/OwcLinks, heard[rx, tx],
 latched): MCU tx's LED reaches MCU rx's phototransistor iff the sim twin says rx hears tx. Each
 robot then runs ``transceiver_node link:=serial serial_port:=<links_dir>/robotK`` instead of
 ``link:=sim``; nothing else in the graph changes (scripts/run_graph.sh --link serial).
@@ -10,7 +10,8 @@ robot then runs ``transceiver_node link:=serial serial_port:=<links_dir>/robotK`
 All gates are closed until the first ``owc/links`` message. Every ``stats_period_s`` the
 harness's lag behind real time is checked (warned above 0.1 s). A harness that exits or whose
 simulated MCU crashes stops the node with an error (exit 1); the transceivers then report the
-lost port and retry.
+lost port and retry. An ``owc/links`` message of the wrong size or with entries other than
+0/1 is dropped and counted on ``diagnostics``.
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from pathlib import Path
 
 from owc_sim.node_params import ParamError, check_range, declare, run_node
 
-from .mcu_bridge import Harness, mask_from_flat, robot_links
+from .mcu_bridge import Harness, gates_mask, robot_links
 
 
 @dataclass
@@ -45,7 +46,10 @@ class BridgeParams:
 def make_node():
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import UInt8MultiArray
+    from owc_msgs.msg import OwcLinks
+
+    from owc_sim import validate as v
+    from owc_sim.node_io import Guard, steady_clock
 
     class BridgeNode(Node):
         def __init__(self) -> None:
@@ -59,8 +63,10 @@ def make_node():
                 raise ParamError(f"parameter 'harness'/'firmware': {e}") from e
             qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.create_subscription(UInt8MultiArray, p.links_topic, self.on_links, qos)
-            self.create_timer(p.stats_period_s, self.on_stats)
+            self.guard = Guard(self)
+            self.guard.subscribe(OwcLinks, p.links_topic, self.on_links, qos)
+            self.create_timer(p.stats_period_s, self.on_stats, clock=steady_clock())
+            self.v = v
             self.updates = 0
             self.get_logger().info(
                 f"{p.n_robots} simulated MCUs, ports "
@@ -68,12 +74,11 @@ def make_node():
                 f"{p.links_topic}")
 
         def on_links(self, m) -> None:
-            try:
-                mask = mask_from_flat(list(m.data), self.p.n_robots)
-            except ValueError as e:
-                self.get_logger().error(f"{self.p.links_topic}: {e} (n_robots = "
-                                        f"{self.p.n_robots}?)", throttle_duration_sec=5.0)
+            n = self.p.n_robots
+            data = self.guard.take(self.p.links_topic, self.v.check_links, m, n)
+            if data is None:
                 return
+            mask = gates_mask([data[r * n:(r + 1) * n] for r in range(n)])
             if self.harness.set_gates(mask):
                 self.updates += 1
                 self.get_logger().debug(f"gates 0x{mask:x}")

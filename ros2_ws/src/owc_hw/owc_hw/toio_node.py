@@ -12,10 +12,13 @@
 
 The cube is driven on an asyncio loop in a second thread (owc_hw.toio_driver); ROS callbacks
 hand work to it with run_coroutine_threadsafe, so every BLE write happens on that one loop.
+A ``cmd`` whose theta or distance is not finite or out of range (distance beyond the field's
+diagonal) is dropped and counted on ``diagnostics``; a stop is never refused for them.
 """
 from __future__ import annotations
 
 import asyncio
+import math
 import threading
 import time
 
@@ -33,6 +36,9 @@ def make_node():
     from owc_msgs.msg import MoveCommand, OwcFrame, RobotPose
     from std_msgs.msg import Bool, String
 
+    from owc_sim import validate as v
+    from owc_sim.node_io import Guard, steady_clock
+
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -47,13 +53,15 @@ def make_node():
             self.pose_pub = self.create_publisher(RobotPose, "pose", 10)
             self.status_pub = self.create_publisher(String, "toio/status", latched)
             self.tuning_pub = self.create_publisher(String, "tuning/state", latched)
-            self.create_subscription(MoveCommand, "cmd", self.on_cmd, 10)
-            self.create_subscription(Bool, self.p.estop_topic, self.on_estop, latched)
-            self.create_subscription(Bool, "tuning/start", self.on_tuning, 10)
+            self.guard = g = Guard(self)
+            self.max_move = math.hypot(self.p.field_width_m, self.p.field_height_m)
+            g.subscribe(MoveCommand, "cmd", self.on_cmd, 10)
+            g.subscribe(Bool, self.p.estop_topic, self.on_estop, latched)
+            g.subscribe(Bool, "tuning/start", self.on_tuning, 10)
             for topic in self.p.rx_topics:
-                self.create_subscription(OwcFrame, topic, self.on_rx, 10)
-            self.create_timer(1.0 / self.p.pose_rate_hz, self.publish)
-            self.RobotPose, self.String, self.Duration = RobotPose, String, Duration
+                g.subscribe(OwcFrame, topic, self.on_rx, 10)
+            self.create_timer(1.0 / self.p.pose_rate_hz, self.publish, clock=steady_clock())
+            self.RobotPose, self.String, self.Duration, self.v = RobotPose, String, Duration, v
             self._said = ("", "")
             self.loop = asyncio.new_event_loop()
             self.thread = threading.Thread(target=self.loop.run_until_complete,
@@ -108,13 +116,16 @@ def make_node():
 
         # -- ROS side ----------------------------------------------------------------------
         def on_cmd(self, m) -> None:
+            cmd = self.guard.take("cmd", self.v.check_command, m, self.robot, self.max_move)
+            if cmd is None:
+                return
+            stop, theta, s = cmd
             if self.tuning.active:
                 self.get_logger().warn("cmd ignored: tuning in progress",
                                        throttle_duration_sec=2.0)
                 return
-            key = (m.header.stamp.sec, m.header.stamp.nanosec, m.theta, m.distance)
-            self._submit(self.driver.send_command(float(m.theta), float(m.distance), key,
-                                                  stop=bool(m.stop)))
+            key = (m.header.stamp.sec, m.header.stamp.nanosec, theta, s)
+            self._submit(self.driver.send_command(theta, s, key, stop=stop))
 
         def on_estop(self, m) -> None:
             if m.data:
@@ -130,6 +141,8 @@ def make_node():
 
         def publish(self) -> None:
             d, pose = self.driver, self.driver.pose
+            if not self.v.all_finite(pose.x, pose.y, pose.heading, pose.view_direction):
+                return self.guard.drop("out/pose", "x/y/heading", f"driver pose {pose}")
             msg = self.RobotPose(robot_id=self.robot, x=pose.x, y=pose.y, heading=pose.heading,
                                  view_direction=pose.view_direction, valid=pose.valid)
             age = max(0.0, time.monotonic() - pose.stamp) if pose.stamp else 0.0

@@ -8,6 +8,8 @@ Arduino (owc_hw.serial_link.SerialLink; docs/RIG.md). Lockstep: a beacon is sent
 (slots are logical: the channel keeps them apart) and, after the round's last slot, ``owc/round``
 (std_msgs/Header: stamp = the round's state, frame_id = number of senders decoded in it) tells
 the policy that the round is complete. Realtime: a beacon waits for the start of the own slot.
+Every input is checked (owc_sim.validate): a beacon that a payload cannot carry, light whose
+chips are not 0/1 or whose slot or size is wrong, is dropped and counted on ``diagnostics``.
 """
 from __future__ import annotations
 
@@ -22,9 +24,13 @@ from .transceiver_core import Tdma, TransceiverCore, TransceiverParams, make_lin
 
 def make_node():
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from owc_msgs.msg import Beacon, OpticalSignal, OwcFrame
     from std_msgs.msg import Header
+
+    from owc_sim import validate as v
+    from owc_sim.node_io import Guard, graph_qos, steady_clock
+
+    from .link import MAX_ENTITIES
 
     class TransceiverNode(Node):
         def __init__(self) -> None:
@@ -39,15 +45,19 @@ def make_node():
             self.core = TransceiverCore(self.robot)
             self.link = make_link(p, self.slot, log=self.get_logger())
             self.tdma = Tdma(p.n_slots, self.slot, p.slot_ms / 1000.0)
-            qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+            qos = graph_qos()
+            self.guard = Guard(self)
             self.pub_rx = self.create_publisher(OwcFrame, "owc/rx", qos)
             self.pub_round = self.create_publisher(Header, "owc/round", qos)
             self.pub_light = self.create_publisher(OpticalSignal, "owc/light_out", qos)
-            self.create_subscription(Beacon, "beacon", self.on_beacon, qos)
-            self.create_subscription(OpticalSignal, "owc/light_in", self.on_light, qos)
+            self.guard.subscribe(Beacon, "beacon", self.on_beacon)
+            self.guard.subscribe(OpticalSignal, "owc/light_in", self.on_light)
+            self.clock = steady_clock()   # slots and polling run in real time
             if p.link == "serial":
-                self.create_timer(0.005, lambda: self.publish(self.link.poll(), None))
+                self.create_timer(0.005, lambda: self.publish(self.link.poll(), None),
+                                  clock=self.clock)
             self.OwcFrame, self.OpticalSignal, self.Header = OwcFrame, OpticalSignal, Header
+            self.v, self.max_entities = v, MAX_ENTITIES
             self.rounds = {}          # state stamp -> senders decoded in that round
             self.pending = None       # realtime: (chips, stamp) waiting for the own slot
             self.timer = None
@@ -56,11 +66,14 @@ def make_node():
                                    f"{p.n_slots}, {p.mode}")
 
         def on_beacon(self, m) -> None:
-            try:
-                payload = self.core.payload(m.x, m.y, m.view_direction, list(m.topology))
-            except ValueError as e:
-                self.get_logger().warn(f"beacon not sent: {e}", throttle_duration_sec=5.0)
+            b = self.guard.take("beacon", self.v.check_beacon, m, self.robot,
+                                self.max_entities)
+            if b is None:
                 return
+            try:
+                payload = self.core.payload(*b)
+            except ValueError as e:        # what the codec refuses beyond the checks
+                return self.guard.drop("beacon", "payload", str(e))
             chips = self.link.send(payload)
             if chips is None:
                 return
@@ -70,7 +83,7 @@ def make_node():
             if self.timer is None:
                 now = time.time()
                 self.timer = self.create_timer(max(self.tdma.next_start(now) - now, 1e-4),
-                                               self.on_slot)
+                                               self.on_slot, clock=self.clock)
 
         def on_slot(self) -> None:
             self.timer.cancel()
@@ -88,11 +101,14 @@ def make_node():
             self.pub_light.publish(out)
 
         def on_light(self, m) -> None:
-            chips = np.frombuffer(bytes(m.chips), np.uint8)[:m.n_chips]
+            light = self.guard.take("owc/light_in", self.v.check_light, m, self.p.n_slots)
+            if light is None:
+                return
+            slot, chips, _ = light
             key = (m.header.stamp.sec, m.header.stamp.nanosec)
             senders = self.rounds.setdefault(key, set())
             senders.update(self.publish(self.link.on_light(chips), m.header.stamp))
-            if self.p.mode == "lockstep" and m.slot == self.p.n_slots - 1:
+            if self.p.mode == "lockstep" and slot == self.p.n_slots - 1:
                 marker = self.Header(stamp=m.header.stamp, frame_id=str(len(senders)))
                 self.pub_round.publish(marker)
                 self.rounds = {k: v for k, v in self.rounds.items() if k >= key}

@@ -4,13 +4,14 @@ core's ObservationBuilder and the checkpoint's ``Policy.act``); this file conver
 
 lockstep: per tick, beacon once scan/pose/status are in; act once the round is complete.
 realtime: beacon and act on every scan, with the frames heard within ``frame_max_age_s``.
-On shutdown it publishes ``cmd`` with ``stop`` so that its robot stops at once.
+Every input is checked (owc_sim.validate: sizes of the checkpoint, finite, known senders); a
+bad one is dropped and counted on ``diagnostics``, and a beacon or command that is not finite
+is never sent. ``cmd`` offers a liveliness lease, so the sim stops the robot at once if this
+process dies. On shutdown it publishes ``cmd`` with ``stop`` so that its robot stops at once.
 """
 from __future__ import annotations
 
 import time
-
-import numpy as np
 
 from owc_sim.node_params import declare, robot_index, run_node
 
@@ -20,9 +21,11 @@ from .agent import Lockstep, PolicyParams, RobotAgent, load
 def make_node():
     import torch
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from owc_msgs.msg import Beacon, EpisodeStatus, LineScan, MoveCommand, OwcFrame, RobotPose
     from std_msgs.msg import Header
+
+    from owc_sim import validate as v
+    from owc_sim.node_io import CMD_OFFERED_LEASE_S, Guard, graph_qos, lease_qos
 
     class PolicyNode(Node):
         def __init__(self) -> None:
@@ -32,52 +35,63 @@ def make_node():
             self.robot = robot_index(self, p.robot_id)
             cfg, spec, policy = load(p.checkpoint)
             self.agent = RobotAgent(policy, cfg, spec, self.robot)
+            self.spec = spec
             self.sync = Lockstep()
             self.latest = {}          # realtime: sender -> (receive time, message tuple)
-            qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-            self.pub_cmd = self.create_publisher(MoveCommand, "cmd", qos)
-            self.pub_beacon = self.create_publisher(Beacon, "beacon", qos)
-            self.create_subscription(LineScan, "scan", self.on_scan, qos)
-            self.create_subscription(RobotPose, "pose", self.on_pose, qos)
-            self.create_subscription(EpisodeStatus, "/episode", self.on_status, qos)
-            self.create_subscription(OwcFrame, "owc/rx", self.on_frame, qos)
-            self.create_subscription(Header, "owc/round", self.on_round, qos)
-            self.Beacon, self.MoveCommand = Beacon, MoveCommand
+            self.guard = Guard(self)
+            self.pub_cmd = self.create_publisher(MoveCommand, "cmd",
+                                                 lease_qos(CMD_OFFERED_LEASE_S))
+            self.pub_beacon = self.create_publisher(Beacon, "beacon", graph_qos())
+            self.guard.subscribe(LineScan, "scan", self.on_scan)
+            self.guard.subscribe(RobotPose, "pose", self.on_pose)
+            self.guard.subscribe(EpisodeStatus, "/episode", self.on_status)
+            self.guard.subscribe(OwcFrame, "owc/rx", self.on_frame)
+            self.guard.subscribe(Header, "owc/round", self.on_round)
+            self.Beacon, self.MoveCommand, self.v = Beacon, MoveCommand, v
             self.get_logger().info(f"robot {self.robot}: {cfg.algo} {cfg.method} "
                                    f"({p.checkpoint}), {p.mode}")
 
-        @staticmethod
-        def key(stamp):
-            return stamp.sec * 1_000_000_000 + stamp.nanosec
-
         def on_scan(self, m) -> None:
-            k = self.key(m.header.stamp)
-            t = self.sync.at(k)
-            t.stamp = m.header.stamp
-            t.scan = np.asarray(m.rgb, np.float32).reshape(m.width, 3)
-            self.advance(k, fresh_scan=True)
+            got = self.guard.take("scan", self.v.check_scan, m, self.robot,
+                                  self.spec.scan_width)
+            if got is not None:
+                k, scan = got
+                t = self.sync.at(k)
+                t.stamp, t.scan = m.header.stamp, scan
+                self.advance(k, fresh_scan=True)
 
         def on_pose(self, m) -> None:
-            t = self.sync.at(self.key(m.header.stamp))
-            t.pose = (m.x, m.y, m.view_direction)
-            self.advance(self.key(m.header.stamp))
+            pose = self.guard.take("pose", self.v.check_pose, m, self.robot)
+            if pose is not None:
+                k = self.v.stamp_ns("header.stamp", m.header.stamp)
+                self.sync.at(k).pose = pose
+                self.advance(k)
 
         def on_status(self, m) -> None:
-            t = self.sync.at(self.key(m.header.stamp))
-            t.status = (m.step, m.done)
-            self.advance(self.key(m.header.stamp))
+            got = self.guard.take("/episode", self.v.check_status, m)
+            if got is not None:
+                k, step, done = got
+                self.sync.at(k).status = (step, done)
+                self.advance(k)
 
         def on_frame(self, m) -> None:
-            msg = ((m.x, m.y), m.view_direction, np.asarray(m.topology, np.float32))
-            if self.p.mode == "realtime":
-                self.latest[m.sender_id] = (time.monotonic(), msg)
+            got = self.guard.take("owc/rx", self.v.check_frame, m, self.robot,
+                                  self.spec.n_agents, self.spec.n_entities)
+            if got is None:
                 return
-            self.sync.at(self.key(m.state_stamp)).frames[m.sender_id] = msg
-            self.advance(self.key(m.state_stamp))
+            k, sender, msg = got
+            if self.p.mode == "realtime":
+                self.latest[sender] = (time.monotonic(), msg)
+                return
+            self.sync.at(k).frames[sender] = msg
+            self.advance(k)
 
         def on_round(self, m) -> None:
-            self.sync.at(self.key(m.stamp)).round_count = int(m.frame_id or 0)
-            self.advance(self.key(m.stamp))
+            got = self.guard.take("owc/round", self.v.check_round, m, self.spec.n_agents)
+            if got is not None:
+                k, count = got
+                self.sync.at(k).round_count = count
+                self.advance(k)
 
         def advance(self, k: int, fresh_scan: bool = False) -> None:
             t = self.sync.ticks.get(k)
@@ -110,6 +124,9 @@ def make_node():
 
         def send_cmd(self, t) -> None:
             theta, s = t.command
+            if not self.v.all_finite(theta, s):   # e.g. a checkpoint with NaN weights
+                return self.guard.drop("out/cmd", "theta/distance",
+                                       f"the policy gave ({theta}, {s}): not sent")
             c = self.MoveCommand(robot_id=self.robot, theta=theta, distance=s, stop=False)
             c.header.stamp, c.header.frame_id = t.stamp, "world"
             self.pub_cmd.publish(c)

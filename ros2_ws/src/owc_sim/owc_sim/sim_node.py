@@ -2,12 +2,16 @@
 
 Publishes per robot ``robotK/pose``, ``robotK/camera/image`` (rgb8, every row the line scan),
 ``robotK/owc/light_in``; subscribes ``robotK/cmd`` and ``robotK/owc/light_out``; publishes
-``episode`` and ``owc/links`` (std_msgs/UInt8MultiArray [rx, tx], latched: heard[i, j] of the
+``episode`` and ``owc/links`` (owc_msgs/OwcLinks, latched, stamped: heard[rx, tx] of the
 published state, which the firmware-in-the-loop bridge turns into optical gates); serves
-``reset_world``. Modes (docs/GRAPH.md): lockstep steps once every active
-robot has commanded the current tick and delivers each tick's optical round once every active
-transmitter has sent; realtime steps at ``rate_hz`` on the latest commands and passes light on
-as it comes. The logic is in owc_sim.twin (pure); this file only converts messages.
+``reset_world``; publishes ``/clock`` (the tick's stamp: nodes run with use_sim_time:=true
+follow the sim) and ``diagnostics`` (drop counters, stopped robots). Modes (docs/GRAPH.md):
+lockstep steps once every active robot has commanded the current tick and delivers each
+tick's optical round once every active transmitter has sent; realtime steps at ``rate_hz`` on
+the latest commands and passes light on as it comes. A robot stops on its ``stop``, when its
+policy's ``cmd`` writer loses liveliness (a killed policy), or when silent for
+``cmd_timeout_s``; the others go on. Every input is checked (owc_sim.validate) and a bad one
+dropped and counted. The logic is in owc_sim.twin (pure); this file only converts messages.
 """
 from __future__ import annotations
 
@@ -40,7 +44,7 @@ class SimParams:
     channel_seed: int = 0
     n_slots: int = 0                   # TDMA slots per round; 0 = one per robot
     resend_s: float = 0.5              # lockstep: republish a stalled tick after this
-    cmd_timeout_s: float = 5.0         # lockstep: a silent robot is stopped after this
+    cmd_timeout_s: float = 5.0         # lockstep: a robot alive but silent is stopped after this
     summary_path: str = ""             # JSON line per finished episode
 
     def __post_init__(self) -> None:
@@ -61,55 +65,62 @@ class SimParams:
 
 
 def make_node():
+    from rclpy.event_handler import SubscriptionEventCallbacks
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from builtin_interfaces.msg import Time
-    from owc_msgs.msg import EpisodeStatus, MoveCommand, OpticalSignal, RobotPose
+    from owc_msgs.msg import EpisodeStatus, MoveCommand, OpticalSignal, OwcLinks, RobotPose
     from owc_msgs.srv import ResetWorld
+    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Image
 
+    from . import validate as v
     from .image_codec import scan_to_rows
-    from .twin import Light, OpticalChannel, SimTwin, stamp_of, tick_of
+    from .node_io import CMD_WATCH_LEASE_S, Guard, graph_qos, latched_qos, lease_qos, steady_clock
+    from .twin import Light, OpticalChannel, SimTwin, Timeouts, stamp_of, tick_of
 
     class SimNode(Node):
         def __init__(self) -> None:
             super().__init__("sim")
             p = self.p = declare(self, SimParams)
             self.dt = 1.0 / p.rate_hz
-            self.twin = SimTwin(p.env, seed=p.seed, block=p.block)
+            self.twin = SimTwin(p.env, seed=p.seed, block=p.block,
+                                timeouts=Timeouts(p.resend_s, p.cmd_timeout_s))
             n = self.n = self.twin.n
+            self.max_s = [float(s) for s in self.twin.env.max_distance.tolist()]
             self.channel = OpticalChannel(n, p.n_slots or n, p.channel_ber, p.channel_seed)
-            qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+            self.guard = Guard(self, extra=lambda: {
+                f"robot{i}.stopped": int(i not in self.twin.active) for i in range(n)})
+            qos = graph_qos()
             ns = [f"robot{i}/" for i in range(n)]
             self.pub_pose = [self.create_publisher(RobotPose, s + "pose", qos) for s in ns]
             self.pub_img = [self.create_publisher(Image, s + "camera/image", qos) for s in ns]
             self.pub_light = [self.create_publisher(OpticalSignal, s + "owc/light_in", qos)
                               for s in ns]
             self.pub_ep = self.create_publisher(EpisodeStatus, "episode", qos)
-            from rclpy.qos import DurabilityPolicy
-            from std_msgs.msg import MultiArrayDimension, UInt8MultiArray
-            self.pub_links = self.create_publisher(UInt8MultiArray, "owc/links", QoSProfile(
-                depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL))
-            self.links_msg = UInt8MultiArray()
-            self.links_msg.layout.dim = [MultiArrayDimension(label="rx", size=n, stride=n * n),
-                                         MultiArrayDimension(label="tx", size=n, stride=n)]
+            self.pub_clock = self.create_publisher(Clock, "/clock", 10)
+            self.pub_links = self.create_publisher(OwcLinks, "owc/links", latched_qos())
+            self.links_msg = OwcLinks(n_robots=n)
             for i, s in enumerate(ns):
-                self.create_subscription(MoveCommand, s + "cmd",
-                                         lambda m, i=i: self.on_cmd(i, m), qos)
-                self.create_subscription(OpticalSignal, s + "owc/light_out",
-                                         lambda m, i=i: self.on_light(i, m), qos)
+                self.guard.subscribe(MoveCommand, s + "cmd", lambda m, i=i: self.on_cmd(i, m))
+                # watch only: its lease makes a killed policy's loss an event (node_io)
+                self.create_subscription(
+                    MoveCommand, s + "cmd", lambda m: None, lease_qos(CMD_WATCH_LEASE_S),
+                    event_callbacks=SubscriptionEventCallbacks(
+                        liveliness=lambda e, i=i: self.on_liveliness(i, e),
+                        incompatible_qos=lambda e: None))  # writers without a lease: fine
+                self.guard.subscribe(OpticalSignal, s + "owc/light_out",
+                                     lambda m, i=i: self.on_light(i, m))
             self.create_service(ResetWorld, "reset_world", self.on_reset)
-            self.Time, self.msgs = Time, (RobotPose, Image, OpticalSignal, EpisodeStatus)
+            self.Time, self.Clock, self.v = Time, Clock, v
+            self.msgs = (RobotPose, Image, OpticalSignal, EpisodeStatus)
             self.scan_to_rows, self.Light, self.stamp_of, self.tick_of = (
                 scan_to_rows, Light, stamp_of, tick_of)
-            self.started = False          # every robot has commanded once (timeouts apply)
             self.covered, self.summary = [], None
             if p.summary_path:
                 self.summary = open(p.summary_path, "a")
             self.publish(self.twin.reset())
             period = self.dt if p.mode == "realtime" else 0.05
-            self.create_timer(period, self.on_timer)
+            self.create_timer(period, self.on_timer, clock=steady_clock())
             self.get_logger().info(f"{p.task} x{n} robots, comm {p.comm}, {p.mode}")
 
         # -- publishing ------------------------------------------------------------------
@@ -119,7 +130,8 @@ def make_node():
 
         def publish(self, st, repeat: bool = False) -> None:
             RobotPose, Image, _, EpisodeStatus = self.msgs
-            self.published_at, stamp = time.monotonic(), self.stamp(st.tick)
+            stamp = self.stamp(st.tick)
+            self.pub_clock.publish(self.Clock(clock=stamp))
             if not repeat:
                 self.round_sent = None
                 self.covered = [] if st.step == 0 else self.covered
@@ -133,8 +145,9 @@ def make_node():
             ep.header.stamp, ep.header.frame_id = stamp, "world"
             self.pub_ep.publish(ep)
             links = np.asarray(st.heard, np.uint8).reshape(-1).tolist()
-            if links != list(self.links_msg.data):
-                self.links_msg.data = links
+            if links != list(self.links_msg.heard):
+                self.links_msg.heard = links
+                self.links_msg.header.stamp, self.links_msg.header.frame_id = stamp, "world"
                 self.pub_links.publish(self.links_msg)
             for i in range(self.n):
                 pose = RobotPose(robot_id=i, x=float(st.pos[i, 0]), y=float(st.pos[i, 1]),
@@ -159,33 +172,56 @@ def make_node():
 
         # -- inputs ----------------------------------------------------------------------
         def on_cmd(self, i: int, m) -> None:
-            tick = self.tick_of(m.header.stamp.sec, m.header.stamp.nanosec, self.dt)
-            if self.p.mode == "realtime":
-                if not m.stop:
-                    self.twin.commands[i] = (m.theta, m.distance)
+            cmd = self.guard.take(f"robot{i}/cmd", self.v.check_command, m, i, self.max_s[i])
+            if cmd is None:
                 return
-            if self.twin.command(i, tick, m.theta, m.distance, m.stop):
-                self.started = self.started or len(self.twin.commands) == self.n
-                if self.round_sent is None:
-                    self.maybe_deliver()
-                self.maybe_step()
+            stop, theta, s = cmd
+            was_active = i in self.twin.active
+            if self.p.mode == "realtime":
+                self.twin.command_realtime(i, theta, s, stop)
+            else:
+                tick = self.tick_of(m.header.stamp.sec, m.header.stamp.nanosec, self.dt)
+                if self.twin.command(i, tick, theta, s, stop):
+                    self.go_on()
+            if stop and was_active:       # say so at once: who watches sees the stop now
+                self.get_logger().info(f"robot {i} stopped (its stop command)")
+                self.guard.publish()
+
+        def on_liveliness(self, i: int, e) -> None:
+            """A policy's cmd writer lost (killed) or gone: stop its robot, the others go on."""
+            if e.alive_count == 0 and (e.not_alive_count_change > 0 or e.alive_count_change < 0):
+                if self.twin.stop(i, "liveliness"):
+                    self.get_logger().warn(f"robot {i} silent (its policy's liveliness lost): "
+                                           "stopped; the others go on")
+                    self.guard.publish()
+                    if self.p.mode == "lockstep":
+                        self.go_on()
+
+        def go_on(self) -> None:
+            """After a command or a stop: deliver the round / step if nobody is missing."""
+            if self.round_sent is None:
+                self.maybe_deliver()
+            self.maybe_step()
 
         def on_light(self, i: int, m) -> None:
+            light = self.guard.take(f"robot{i}/owc/light_out", self.v.check_light, m,
+                                    self.channel.n_slots)
+            if light is None:
+                return
+            slot, chips, rate = light
             st = self.twin.state
             tick = self.tick_of(m.header.stamp.sec, m.header.stamp.nanosec, self.dt)
             if self.p.mode == "lockstep" and (tick != st.tick or self.round_sent is not None):
                 if tick == st.tick and self.round_sent is not None:
                     self.send_round(self.round_sent)  # a resent beacon: someone missed it
                 return
-            chips = np.frombuffer(bytes(m.chips), np.uint8)[:m.n_chips]
-            self.channel.add(self.Light(i, int(m.slot), chips.copy(),
-                                        (m.header.stamp.sec, m.header.stamp.nanosec),
-                                        m.chip_rate))
+            self.channel.add(self.Light(i, slot, chips,
+                                        (m.header.stamp.sec, m.header.stamp.nanosec), rate))
             self.maybe_deliver()
 
-        def maybe_deliver(self, force: bool = False) -> None:
+        def maybe_deliver(self) -> None:
             st = self.twin.state
-            if self.p.mode == "lockstep" and (force or self.channel.complete(self.twin.active)):
+            if self.p.mode == "lockstep" and self.channel.complete(self.twin.active):
                 self.round_sent = self.channel.deliver(st.heard, True, self.stamp_of(st.tick, self.dt))
                 self.send_round(self.round_sent)
 
@@ -217,22 +253,17 @@ def make_node():
                 if self.channel.pending:
                     st = self.twin.state
                     self.send_round(self.channel.deliver(st.heard, False, self.stamp_of(st.tick, self.dt)))
+                if self.twin.realtime_silent():
+                    self.guard.publish()
                 return self.advance(self.twin.step())
-            waited = time.monotonic() - self.published_at
-            if self.started and waited > self.p.cmd_timeout_s:
-                if self.round_sent is None:       # silent transmitters: deliver without them
-                    quiet = sorted(self.twin.active - set(self.channel.pending))
-                    self.get_logger().warn(f"robots {quiet} silent (no beacon) for "
-                                           f"{waited:.1f} s: stopped")
-                    self.twin.active &= set(self.channel.pending)
-                    self.maybe_deliver(force=True)
-                else:                             # silent robots stop; the others go on
-                    self.get_logger().warn(f"robots {self.twin.missing()} silent for "
-                                           f"{waited:.1f} s: stopped")
-                    self.twin.active -= set(self.twin.missing())
-                    self.maybe_step()
-                self.published_at = time.monotonic()
-            elif waited > self.p.resend_s and not self.started:
+            beacons = None if self.round_sent is not None else set(self.channel.pending)
+            action, silent = self.twin.stalled(beacons)
+            if action == "drop":
+                self.get_logger().warn(f"robots {silent} silent for more than "
+                                       f"{self.p.cmd_timeout_s:g} s: stopped")
+                self.guard.publish()
+                self.go_on()
+            elif action == "resend":
                 self.publish(self.twin.state, repeat=True)  # same tick again (start-up)
                 if self.round_sent is not None:
                     self.send_round(self.round_sent)
@@ -244,11 +275,12 @@ def make_node():
         def reset_world(self, req):
             n, tw = self.n, self.twin
             m = len(tw.env.entity_names) - n
-            arrays = {"robot_x": n, "robot_y": n, "robot_view_direction": n,
-                      "landmark_x": m, "landmark_y": m}
-            for name, size in arrays.items():
-                if len(getattr(req, name)) not in (0, size):
-                    return False, f"{name} has {len(getattr(req, name))} entries: give {size} or none", 0
+            self.guard.drops.seen("reset_world")
+            try:
+                self.v.check_reset(req, n, m, self.p.env.field_half_size)
+            except self.v.Invalid as e:
+                self.guard.drop("reset_world", e.field, str(e))
+                return False, f"refused: {e}", 0
             if req.seed >= 0:
                 pl = tw.random_placement(int(req.seed))
             else:

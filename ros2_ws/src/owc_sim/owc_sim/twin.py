@@ -12,12 +12,21 @@ block of n uses seed + 1, and so on.
 Ticks: every state the twin publishes has a tick number (global, never reused: reset states
 and step states alike); nodes stamp their messages with it (``stamp_of(tick)``), which is how the
 lockstep protocol knows which state a command, a beacon or a light signal belongs to.
+
+Robots that stop or die (docs/GRAPH.md, "Reliability"): a ``stop`` command takes the robot out
+of the lockstep's wait set at once, whatever tick it is stamped with (a stopping policy may not
+have seen the newest tick); so does ``stop(robot, why)``, which the node calls when a policy's
+liveliness is lost (a killed process). A robot that is alive but silent for
+``Timeouts.cmd_timeout_s`` is stopped by ``stalled()``; any valid command brings a robot back.
+Commands that are not finite never reach the world (NaN would spread through the contacts
+to every robot).
 """
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Set, Tuple
 
 import numpy as np
 import torch
@@ -58,10 +67,19 @@ class State:
     heard: np.ndarray          # [A, A] bool, heard[i, j]: i receives j in this state
 
 
+@dataclass
+class Timeouts:
+    resend_s: float = 0.5          # lockstep, start-up: republish a stalled tick after this
+    cmd_timeout_s: float = 5.0     # lockstep: a robot alive but silent this long is stopped
+    realtime_silent_s: float = 0.5  # realtime: no command this long counts as stopped
+
+
 class SimTwin:
     """One env (B = 1) of the core world stepped on robot commands."""
 
-    def __init__(self, cfg: EnvConfig, seed: int = 0, block: int = 20) -> None:
+    def __init__(self, cfg: EnvConfig, seed: int = 0, block: int = 20,
+                 timeouts: Optional[Timeouts] = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.cfg = replace(cfg, batch_size=1, owc_ber=0.0)  # chip errors are the channel's
         self.env = make_env(self.cfg)
         self.n = self.env.n_agents
@@ -72,6 +90,11 @@ class SimTwin:
         self.state: Optional[State] = None
         self.commands: Dict[int, Tuple[float, float]] = {}
         self.active = set(range(self.n))   # robots the lockstep waits for
+        self.stopped: Dict[int, str] = {}  # robot -> why it is not waited for
+        self.timeouts, self.clock = timeouts or Timeouts(), clock
+        self.started = False               # every robot has commanded (or stopped) once
+        self.published_at = clock()        # real time of the newest state (or its resend)
+        self.last_command: Dict[int, float] = {}
 
     # -- episodes -----------------------------------------------------------------------
     def placement(self, episode: int) -> Placement:
@@ -95,16 +118,72 @@ class SimTwin:
 
     # -- commands and stepping ------------------------------------------------------------
     def command(self, robot: int, tick: int, theta: float, distance: float, stop: bool) -> bool:
-        """Record robot's command for the current tick; False (ignored) for another tick."""
-        if self.state is None or tick != self.state.tick or not 0 <= robot < self.n:
+        """Lockstep: record robot's command for the current tick; False (ignored) for another
+        tick or a non-finite value. A stop holds at once, whatever its tick."""
+        if not 0 <= robot < self.n:
             return False
         if stop:
-            self.active.discard(robot)
-            self.commands.pop(robot, None)
+            self.stop(robot, "stop")
             return True
+        if self.state is None or tick != self.state.tick:
+            return False
+        return self._record(robot, theta, distance)
+
+    def command_realtime(self, robot: int, theta: float, distance: float, stop: bool) -> bool:
+        """Realtime: the command for the next step (a later one replaces it)."""
+        if not 0 <= robot < self.n:
+            return False
+        if stop:
+            self.stop(robot, "stop")
+            return True
+        return self._record(robot, theta, distance)
+
+    def _record(self, robot: int, theta: float, distance: float) -> bool:
+        if not (math.isfinite(theta) and math.isfinite(distance)):
+            return False
         self.active.add(robot)
+        self.stopped.pop(robot, None)
         self.commands[robot] = (float(theta), float(distance))
+        self.last_command[robot] = self.clock()
+        self.started = self.started or len(set(self.last_command) | set(self.stopped)) >= self.n
         return True
+
+    def stop(self, robot: int, why: str) -> bool:
+        """Stop robot (stays put, not waited for) until its next command; True if it was
+        active. why: "stop" (its command), "liveliness" (its policy is gone), "silent"."""
+        was = robot in self.active
+        self.active.discard(robot)
+        self.commands.pop(robot, None)
+        self.stopped[robot] = why
+        self.started = self.started or len(set(self.last_command) | set(self.stopped)) >= self.n
+        return was
+
+    def stalled(self, beacons: Optional[Set[int]]) -> Tuple[str, List[int]]:
+        """Lockstep, called periodically while the current tick waits. beacons: robots whose
+        light of this tick is in, or None once its optical round went out. Returns
+        ("resend", []) at start-up (republish the tick: discovery), ("drop", robots) when
+        those stayed silent for cmd_timeout_s (now stopped), else ("wait", [])."""
+        waited = self.clock() - self.published_at
+        if self.started and waited > self.timeouts.cmd_timeout_s:
+            silent = sorted(self.active - beacons) if beacons is not None else self.missing()
+            for robot in silent:
+                self.stop(robot, "silent")
+            self.published_at = self.clock()
+            return "drop", silent
+        if not self.started and waited > self.timeouts.resend_s:
+            self.published_at = self.clock()
+            return "resend", []
+        return "wait", []
+
+    def realtime_silent(self) -> List[int]:
+        """Realtime: robots without a command for realtime_silent_s, now counted as stopped
+        (each step applies only the commands that came since the last one anyway)."""
+        now, limit = self.clock(), self.timeouts.realtime_silent_s
+        quiet = sorted(r for r in self.active
+                       if now - self.last_command.get(r, now) > limit)
+        for robot in quiet:
+            self.stop(robot, "silent")
+        return quiet
 
     def all_commanded(self) -> bool:
         return self.active.issubset(self.commands)
@@ -126,6 +205,7 @@ class SimTwin:
     def _publishable(self, obs, reward, info, step: int, done: bool) -> State:
         env, a = self.env, self.n
         self.tick += 1
+        self.published_at = self.clock()
         obs_scans = obs.scans[0, :, -1]  # [A, W, 3] newest
         metric = info.get("covered_fraction", info["success"])
         self.state = State(

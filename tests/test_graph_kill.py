@@ -1,0 +1,124 @@
+"""Topic level: a robot's policy dies or stops mid-run (issue 10). Its robot stops and the
+others carry on within 0.5 s, in lockstep and in real time.
+
+- SIGKILL: no goodbye; the sim sees the policy's ``cmd`` writer lose liveliness (lease
+  owc_sim.node_io.CMD_WATCH_LEASE_S) and stops that robot. Before: the team froze for
+  cmd_timeout_s = 5 s.
+- SIGTERM: the policy sends ``stop``, which the sim honours whatever tick it is stamped with.
+  Before: dropped as stale, and the team froze for 5 s.
+
+Stop latency = kill -> the sim's ``diagnostics`` report the robot stopped (published at once);
+freeze = the longest gap between two ``/episode`` states around the kill. Both are printed.
+"""
+import os
+import signal
+import time
+
+import pytest
+
+from fuzz_helpers import DiagWatch
+from graph_helpers import make_checkpoint, start_graph, stop_all
+from ros_helpers import spin_until
+
+pytestmark = pytest.mark.ros
+QOS = 50
+GOAL_S = 0.5
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    return make_checkpoint(tmp_path_factory.mktemp("ckpt_kill") / "small")
+
+
+class Watch:
+    """Arrival times of /episode states and of each robot's view-direction changes."""
+
+    def __init__(self, node, n):
+        from owc_msgs.msg import EpisodeStatus, RobotPose
+
+        self.node, self.arrivals, self.turns = node, [], {i: [] for i in range(n)}
+        self.last_dir = {}
+        node.create_subscription(EpisodeStatus, "/episode",
+                                 lambda m: self.arrivals.append(time.monotonic()), QOS)
+        for i in range(n):
+            node.create_subscription(RobotPose, f"/robot{i}/pose",
+                                     lambda m, i=i: self._pose(i, m), QOS)
+        self.diag = DiagWatch(node, "/diagnostics")
+
+    def _pose(self, i, m):
+        if i in self.last_dir and abs(m.view_direction - self.last_dir[i]) > 1e-4:
+            self.turns[i].append(time.monotonic())
+        self.last_dir[i] = m.view_direction
+
+    def stopped(self, i):
+        return self.diag.of("/sim").get(f"robot{i}.stopped", 0) == 1
+
+    def kill(self, proc, sig, robot, seconds=3.0):
+        """Send sig; returns (stop latency s, longest /episode gap s around it)."""
+        t_kill = time.monotonic()
+        os.killpg(proc.proc.pid, sig)
+        assert spin_until(self.node, lambda: self.stopped(robot), timeout=10.0), \
+            self.diag.counts
+        latency = time.monotonic() - t_kill
+        spin_until(self.node, lambda: time.monotonic() - t_kill > seconds, timeout=seconds + 1)
+        around = [a for a in self.arrivals if a >= t_kill - 2.0]
+        before = [a for a in around if a < t_kill]
+        start = before[-1] if before else t_kill
+        times = [start] + [a for a in around if a >= t_kill]
+        freeze = max(b - a for a, b in zip(times, times[1:])) if len(times) > 1 else seconds
+        return latency, freeze, t_kill
+
+    def normal_gap(self, seconds=2.0):
+        n0 = len(self.arrivals)
+        spin_until(self.node, lambda: False, timeout=seconds)
+        a = self.arrivals[n0:]
+        return max((y - x for x, y in zip(a, a[1:])), default=seconds), len(a)
+
+
+def test_lockstep_killed_or_stopped_policy(ros_context, checkpoint, tmp_path):
+    node = ros_context.create_node("kill_lockstep")
+    procs = start_graph(3, checkpoint, tmp_path, sim={"max_steps": 1000})
+    try:
+        w = Watch(node, 3)
+        assert spin_until(node, lambda: len(w.arrivals) >= 10, timeout=120.0), \
+            procs["sim"].output()[-2000:]
+        gap, ticks = w.normal_gap()
+        lat_kill, freeze_kill, t_kill = w.kill(procs["policy1"], signal.SIGKILL, 1)
+        procs.pop("policy1").wait_exit(5.0)
+        lat_term, freeze_term, _ = w.kill(procs["policy2"], signal.SIGTERM, 2)
+        assert procs.pop("policy2").wait_exit(5.0) == 0
+        print(f"\nlockstep: normal tick gap max {gap:.3f} s ({ticks} ticks in 2 s); SIGKILL "
+              f"policy1: stop latency {lat_kill:.3f} s, longest freeze {freeze_kill:.3f} s; "
+              f"SIGTERM policy2: stop latency {lat_term:.3f} s, longest freeze "
+              f"{freeze_term:.3f} s")
+        assert lat_kill <= GOAL_S and freeze_kill <= GOAL_S, (lat_kill, freeze_kill)
+        assert lat_term <= GOAL_S and freeze_term <= GOAL_S, (lat_term, freeze_term)
+        # robot 0 still turns; robot 1 no longer does (one command may have been in flight)
+        assert [x for x in w.turns[0] if x > t_kill + 1.0], w.turns
+        assert not [x for x in w.turns[1] if x > t_kill + 1.0], w.turns
+        assert "silent" in procs["sim"].output()
+    finally:
+        bad = stop_all(procs)
+        node.destroy_node()
+    assert not bad, bad
+
+
+def test_realtime_killed_policy(ros_context, checkpoint, tmp_path):
+    node = ros_context.create_node("kill_realtime")
+    procs = start_graph(2, checkpoint, tmp_path, sim={"max_steps": 1000}, mode="realtime")
+    try:
+        w = Watch(node, 2)
+        assert spin_until(node, lambda: all(len(w.turns[i]) >= 3 for i in range(2)),
+                          timeout=120.0), procs["sim"].output()[-2000:]
+        lat, freeze, t_kill = w.kill(procs["policy1"], signal.SIGKILL, 1)
+        procs.pop("policy1").wait_exit(5.0)
+        last_turn = max([x for x in w.turns[1]], default=t_kill) - t_kill
+        print(f"\nrealtime: SIGKILL policy1: reported stopped after {lat:.3f} s, last turn "
+              f"{max(last_turn, 0.0):.3f} s after the kill, longest /episode gap "
+              f"{freeze:.3f} s")
+        assert lat <= GOAL_S and freeze <= GOAL_S and last_turn <= GOAL_S
+        assert [x for x in w.turns[0] if x > t_kill + 1.0], w.turns   # robot 0 goes on
+    finally:
+        bad = stop_all(procs)
+        node.destroy_node()
+    assert not bad, bad
