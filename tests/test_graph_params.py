@@ -11,6 +11,8 @@ pytestmark = pytest.mark.ros
     ("owc_hw", "linescan_node", {"fov_deg": -5.0}, "fov_deg"),
     ("owc_hw", "transceiver_node", {"link": "radio"}, "link"),
     ("owc_policy", "policy_node", {"checkpoint": "/nonexistent"}, "checkpoint"),
+    ("owc_sim", "sim_node", {"summary_path": "/proc/no/such/dir/summary.jsonl"},
+     "summary_path"),
 ])
 def test_bad_parameter_stops_node_with_a_clear_message(ros_context, tmp_path, pkg, exe, params,
                                                        name):

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .node_params import Finished, check_choice, check_range, declare, run_node
+from .node_params import Finished, ParamError, check_choice, check_range, declare, run_node
 
 
 @dataclass
@@ -57,6 +57,13 @@ class SimParams:
             check_range(name, getattr(self, name), 1)
         for name in ("episodes", "n_slots", "seed", "channel_seed"):
             check_range(name, getattr(self, name), 0)
+        if self.summary_path:  # refused at start, not when the first episode ends
+            try:
+                open(self.summary_path, "a").close()
+            except OSError as e:
+                raise ParamError(f"parameter 'summary_path' = {self.summary_path!r}: cannot "
+                                 f"write there ({e.strerror}); allowed a writable file path "
+                                 "or '' (none)") from None
         from .core import EnvConfig
         self.env = EnvConfig(task=self.task, n_agents=self.n_agents, comm=self.comm,
                              fov_deg=self.fov_deg, scan_width=self.scan_width,
