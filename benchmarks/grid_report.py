@@ -85,7 +85,7 @@ def aggregate(rows: List[Dict]) -> Dict:
 
 def reference_rows(episodes: int, seed: int = 12345) -> Dict[str, Dict[str, dict]]:
     """{'random' | 'scripted': {comm: evaluate() result}} on simple_spread."""
-    for pkg in ("owc_sim", "owc_policy"):
+    for pkg in ("owc_common", "owc_sim", "owc_policy"):
         sys.path.insert(0, str(REPO / "ros2_ws" / "src" / pkg))
     import torch
     from owc_policy.learning.config import TrainConfig

@@ -44,7 +44,7 @@ from machine import machine_info, machine_line  # noqa: E402
 PY = sys.executable
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1",
        "PYTHONPATH": os.pathsep.join([str(REPO / "ros2_ws" / "src" / p)
-                                      for p in ("owc_sim", "owc_policy")]
+                                      for p in ("owc_common", "owc_sim", "owc_policy")]
                                      + [os.environ.get("PYTHONPATH", "")])}
 
 

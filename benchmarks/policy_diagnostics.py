@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-for pkg in ("owc_sim", "owc_policy"):
+for pkg in ("owc_common", "owc_sim", "owc_policy"):
     sys.path.insert(0, str(REPO / "ros2_ws" / "src" / pkg))
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-for pkg in ("owc_sim", "owc_policy"):
+for pkg in ("owc_common", "owc_sim", "owc_policy"):
     sys.path.insert(0, str(REPO / "ros2_ws" / "src" / pkg))
 sys.path.insert(0, str(REPO / "benchmarks"))
 os.environ.setdefault("OMP_NUM_THREADS", "1")

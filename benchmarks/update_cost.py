@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/update_cost.py            # ~2 min
     .venv/bin/python benchmarks/update_cost.py --repeats 40 --batch 256 1024
+    .venv/bin/python benchmarks/update_cost.py --devices cpu cuda   # GPU rows where there is one
 
 For each variant (float32; bf16 autocast of the encoder and actor passes, TrainConfig.amp_bf16)
 and batch size: median milliseconds of one update and of its parts (sampling the replay, the
@@ -20,7 +21,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-for pkg in ("owc_sim", "owc_policy"):
+for pkg in ("owc_common", "owc_sim", "owc_policy"):
     sys.path.insert(0, str(REPO / "ros2_ws" / "src" / pkg))
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
@@ -42,7 +43,7 @@ def filled_learner(cfg: TrainConfig, episodes: int = 3):
     env = make_env(env_config(cfg, cfg.num_envs, 0))
     env.parallel = False
     spec = EnvSpec.from_env(env)
-    pol = Policy(cfg, spec)
+    pol = Policy(cfg, spec).to(cfg.device)  # TrainConfig.device, as train.py does
     lrn = make_learner(cfg, spec, pol, torch.Generator().manual_seed(0))
     for _ in range(episodes):
         obs, state = env.reset(), env.state()
@@ -57,12 +58,17 @@ def filled_learner(cfg: TrainConfig, episodes: int = 3):
     return env, pol, lrn, obs
 
 
+_SYNC = {"fn": lambda: None}  # torch.cuda.synchronize on a GPU: time the work, not the launch
+
+
 def _ms(fn, repeats: int) -> float:
     fn()  # warm-up
     ts = []
     for _ in range(repeats):
+        _SYNC["fn"]()
         t = time.perf_counter()
         fn()
+        _SYNC["fn"]()
         ts.append(time.perf_counter() - t)
     return 1000 * statistics.median(ts)
 
@@ -101,23 +107,32 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--batch", type=int, nargs="+", default=[256])
     p.add_argument("--num-envs", type=int, default=64)
+    p.add_argument("--devices", nargs="+", default=None,
+                   help="torch devices to time (default: cpu, and cuda where available)")
     args = p.parse_args()
+    devices = args.devices or (["cpu"] + (["cuda"] if torch.cuda.is_available() else []))
+    if any(d.startswith("cuda") for d in devices) and not torch.cuda.is_available():
+        p.error("--devices cuda: this machine has no CUDA device")
     torch.set_num_threads(1)
     torch.manual_seed(0)
     print(machine_line(1) + f", torch {torch.__version__}", flush=True)
     out: dict = {"machine": machine_info(1)}
     rows = []
-    for batch in args.batch:
-        for amp in (False, True):
-            cfg = TrainConfig(batch_size=batch, num_envs=args.num_envs, amp_bf16=amp,
-                              progress=False)
-            env, pol, lrn, obs = filled_learner(cfg)
-            res = parts(lrn, args.repeats)
-            res["act"] = _ms(lambda: pol.act(obs, deterministic=False, return_info=True),
-                             args.repeats)
-            tag = f"b{batch}_{'bf16' if amp else 'fp32'}"
-            rows.append((tag, res))
-            out.update({f"{tag}_{k}_ms": round(v, 2) for k, v in res.items()})
+    for dev, batch, amp in [(d, b, a) for d in devices for b in args.batch
+                            for a in (False, True)]:
+        _SYNC["fn"] = torch.cuda.synchronize if dev.startswith("cuda") else (lambda: None)
+        cfg = TrainConfig(batch_size=batch, num_envs=args.num_envs, amp_bf16=amp,
+                          progress=False, device=dev)
+        env, pol, lrn, obs = filled_learner(cfg)
+        res = parts(lrn, args.repeats)
+        res["act"] = _ms(lambda: pol.act(obs, deterministic=False, return_info=True),
+                         args.repeats)
+        res["updates_per_s"] = 1000.0 / res["update"]
+        tag = ("" if dev == "cpu" else dev.replace(":", "") + "_") + \
+            f"b{batch}_{'bf16' if amp else 'fp32'}"
+        rows.append((tag, res))
+        out.update({f"{tag}_{k}" + ("" if k == "updates_per_s" else "_ms"): round(v, 2)
+                    for k, v in res.items()})
     keys = list(rows[0][1])
     print("| variant | " + " | ".join(keys) + " |")
     print("|---|" + "---|" * len(keys))

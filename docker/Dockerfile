@@ -27,8 +27,21 @@ RUN pip3 install --break-system-packages --no-cache-dir ${TORCH_PIP_ARGS} torch=
 
 WORKDIR /opt/owc
 COPY ros2_ws/src ros2_ws/src
+COPY ros2_ws/rosdep.yaml ros2_ws/rosdep.yaml
 COPY scripts scripts
 COPY docker/robot.sh docker/robot.sh
+# Every run dependency of every package.xml, through rosdep (the image's rosdep is initialised;
+# ros2_ws/rosdep.yaml adds the pip keys rosdistro lacks). The keys pinned by the pip lines above
+# (torch CPU, toio-py without its setuptools pin, cobs) are skipped here; `rosdep check` then
+# fails the build if any other key is missing, so a new import without its package.xml key
+# (tests/test_package_deps.py) cannot ship an image that crashes on it.
+ARG ROSDEP_SKIP="python3-torch python3-toio-py-pip python-cobs-pip"
+RUN echo "yaml file:///opt/owc/ros2_ws/rosdep.yaml" > /etc/ros/rosdep/sources.list.d/50-owc.list \
+ && apt-get update && rosdep update --rosdistro jazzy \
+ && PIP_BREAK_SYSTEM_PACKAGES=1 rosdep install --from-paths ros2_ws/src --ignore-src -y \
+        --rosdistro jazzy --skip-keys "$ROSDEP_SKIP" \
+ && rosdep check --from-paths ros2_ws/src --ignore-src --rosdistro jazzy --skip-keys "$ROSDEP_SKIP" \
+ && rm -rf /var/lib/apt/lists/*
 RUN . /opt/ros/jazzy/setup.sh \
  && cd ros2_ws && colcon build --event-handlers console_cohesion- \
         --cmake-args -DBUILD_TESTING=OFF \

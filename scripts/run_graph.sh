@@ -3,7 +3,7 @@
 # /robot0, /robot1, ...; record every topic to MCAP; on exit (episodes done, Ctrl-C or TERM) stop
 # every node cleanly and print the arrival rates (Table II columns) and a trajectory PNG.
 #
-#   scripts/run_graph.sh --checkpoint DIR [--robots 3] [--mode sim|hw] [--task simple_spread]
+#   scripts/run_graph.sh --checkpoint DIR [--robots 3] [--mode sim|hw] [--task TASK]
 #       [--comm owc|full|none] [--episodes 10] [--seed 12345] [--sync lockstep|realtime]
 #       [--rate 10] [--out results/graph_run] [--label NAME] [--no-record] [--link sim|serial]
 #       [--dry-run]
@@ -14,11 +14,13 @@
 # sim): firmware in the loop, the sim twin with the hardware transceiver: mcu_bridge_node runs one
 # simulated Arduino per robot (simavr, real firmware) with optical gates from the sim's
 # /owc/links, and each transceiver runs link:=serial on its pty (docs/RIG.md); realtime.
-# --dry-run: print each node's command line and exit. Node parameters come from
-# scripts/node_params.sh (shared with docker/robot.sh). Sources scripts/env.sh itself.
+# --dry-run: print each node's command line and exit. The nodes and their parameters come from
+# the launch description (owc_graph of scripts/node_params.sh: owc_bringup.graph + config/*.yaml,
+# shared with docker/robot.sh and launch/*.launch.py); the world (task, FOV, ...) is the
+# checkpoint's (--task, if given, must agree). Sources scripts/env.sh itself.
 set -euo pipefail
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
-ROBOTS=3 MODE=sim TASK=simple_spread COMM=owc EPISODES=10 SEED=12345 SYNC="" RATE=10 LINK=sim
+ROBOTS=3 MODE=sim TASK="" COMM=owc EPISODES=10 SEED=12345 SYNC="" RATE=10 LINK=sim
 CKPT="" OUT="$ROOT/results/graph_run" LABEL="" RECORD=1 SERIAL_PREFIX=/dev/owc_r DRY_RUN=0
 while [ $# -gt 0 ]; do
   case $1 in
@@ -28,7 +30,7 @@ while [ $# -gt 0 ]; do
     --out) OUT=$2; shift 2;; --label) LABEL=$2; shift 2;; --no-record) RECORD=0; shift;;
     --serial-prefix) SERIAL_PREFIX=$2; shift 2;; --link) LINK=$2; shift 2;;
     --dry-run) DRY_RUN=1; shift;;
-    -h|--help) sed -n 2,15p "$0"; exit 0;;
+    -h|--help) sed -n 2,20p "$0"; exit 0;;
     *) echo "run_graph.sh: unknown argument $1 (see --help)" >&2; exit 2;;
   esac
 done
@@ -87,42 +89,34 @@ stop_all() {
 trap 'echo "[run_graph] stopping"; stop_all; INTERRUPTED=1' INT TERM
 INTERRUPTED=0
 
-[ $RECORD = 1 ] && start recorder owc_sim recorder_node --ros-args -p path:="$MCAP"
-if [ "$MODE" = sim ]; then
-  SIM_PID_INDEX=${#PIDS[@]}
-  # block = episodes: episode k is env k of evaluate(episodes=N, batch_size=N) (docs/GRAPH.md).
-  # --episodes 0 runs until stopped: the sim's own block (its default) and episodes 0 = never.
-  sim_episodes=(-p episodes:="$EPISODES")
-  [ "$EPISODES" -gt 0 ] && sim_episodes+=(-p block:="$EPISODES")
-  start sim owc_sim sim_node --ros-args -p task:="$TASK" -p n_agents:="$ROBOTS" \
-    -p comm:="$COMM" -p mode:="$SYNC" -p rate_hz:="$RATE" -p seed:="$SEED" \
-    "${sim_episodes[@]}" -p summary_path:="$SUMMARY"
-fi
-if [ "$LINK" = serial ]; then  # firmware in the loop: simulated MCUs on ptys, gates from the sim
-  PORTS="$OUT.mcu"
-  if [ $DRY_RUN = 0 ]; then
+# The nodes, namespaces and parameters: the launch description (owc_graph, scripts/node_params.sh:
+# owc_bringup.graph and its config/*.yaml, the same as launch/sim_twin.launch.py), started here
+# in its order. The checkpoint goes to the sim and the line scans too: their world is the
+# checkpoint's, and a disagreeing world parameter stops the node at start (exit 2).
+# --episodes N sets the sim's block N: episode k is env k of evaluate(episodes=N, batch_size=N).
+PORTS="$OUT.mcu"                 # firmware in the loop: the simulated MCUs' ptys
+graph_args=(--checkpoint "$CKPT" --robots "$ROBOTS" --comm "$COMM" --episodes "$EPISODES"
+            --seed "$SEED" --sync "$SYNC" --rate "$RATE" --summary "$SUMMARY" --link "$LINK"
+            --mode "$MODE" --ports "$PORTS" --serial-prefix "$SERIAL_PREFIX")
+[ -n "$TASK" ] && graph_args+=(--task "$TASK")
+[ $RECORD = 1 ] && graph_args+=(--mcap "$MCAP")
+NODES=$(owc_graph sim_twin "${graph_args[@]}") || { echo "[run_graph] no launch description" >&2; exit 1; }
+SIM_PID_INDEX=""
+while IFS= read -r line; do
+  eval "node=($line)"              # shell-quoted by owc_bringup.graph (shlex.join)
+  if [ "${node[0]}" = bridge ] && [ $DRY_RUN = 0 ]; then
     make -s -C "$ROOT/ros2_ws/src/owc_hw/firmware" all sim
     rm -rf "$PORTS"
   fi
-  start bridge owc_hw mcu_bridge_node --ros-args -p n_robots:="$ROBOTS" -p links_dir:="$PORTS"
-  for ((t = 0; t < 100 && DRY_RUN == 0; t++)); do [ -e "$PORTS/robot$((ROBOTS - 1))" ] && break; sleep 0.2; done
-  [ $DRY_RUN = 1 ] || [ -e "$PORTS/robot$((ROBOTS - 1))" ] || { echo "[run_graph] MCU bridge did not start:"; tail -n 5 "$LOGS/bridge.log"; stop_all; exit 1; }
-  SERIAL_PREFIX="$PORTS/robot"
-fi
-for ((i = 0; i < ROBOTS; i++)); do
-  ns=(-r "__ns:=/robot$i")
-  if [ "$MODE" = hw ]; then
-    start "toio$i" owc_hw toio_node --ros-args "${ns[@]}"
-    start "camera$i" owc_hw camera_node --ros-args "${ns[@]}"
+  [ "${node[0]}" = sim ] && SIM_PID_INDEX=${#PIDS[@]}
+  start "${node[@]}"
+  if [ "${node[0]}" = bridge ] && [ $DRY_RUN = 0 ]; then  # the transceivers open its ports
+    for ((t = 0; t < 100; t++)); do [ -e "$PORTS/robot$((ROBOTS - 1))" ] && break; sleep 0.2; done
+    [ -e "$PORTS/robot$((ROBOTS - 1))" ] || { echo "[run_graph] MCU bridge did not start:"; tail -n 5 "$LOGS/bridge.log"; stop_all; exit 1; }
   fi
-  start "linescan$i" owc_hw linescan_node --ros-args "${ns[@]}"
-  owc_transceiver_args "$TX_LINK" "$SYNC" "$ROBOTS" "$SERIAL_PREFIX$i"
-  start "transceiver$i" owc_hw transceiver_node --ros-args "${ns[@]}" "${OWC_ARGS[@]}"
-  owc_policy_args "$CKPT" "$SYNC" "$ROBOTS" "$TX_LINK"
-  start "policy$i" owc_policy policy_node --ros-args "${ns[@]}" "${OWC_ARGS[@]}"
-done
+done <<< "$NODES"
 [ $DRY_RUN = 1 ] && exit 0
-echo "[run_graph] $MODE graph (link $LINK): $ROBOTS robots, $TASK, comm $COMM, $SYNC, checkpoint $CKPT," \
+echo "[run_graph] $MODE graph (link $LINK): $ROBOTS robots, ${TASK:-task of the checkpoint}, comm $COMM, $SYNC, checkpoint $CKPT," \
      "episodes $([ "$EPISODES" = 0 ] && echo "0: until stopped" || echo "$EPISODES")" \
      "(domain $ROS_DOMAIN_ID, logs $LOGS)"
 
@@ -137,7 +131,12 @@ if [ "$MODE" = sim ]; then
     done
     sleep 0.5
   done
-  [ $INTERRUPTED = 0 ] && { wait "$SIM_PID" || { echo "[run_graph] sim node failed:"; tail -n 20 "$LOGS/sim.log"; stop_all; exit 1; }; }
+  if [ $INTERRUPTED = 0 ] && ! wait "$SIM_PID"; then
+    if grep -q "bad parameter" "$LOGS/sim.log"; then  # e.g. a world the checkpoint disagrees with
+      echo "[run_graph] sim did not start:"; tail -n 3 "$LOGS/sim.log"; stop_all; exit 2
+    fi
+    echo "[run_graph] sim node failed:"; tail -n 20 "$LOGS/sim.log"; stop_all; exit 1
+  fi
 else
   while [ $INTERRUPTED = 0 ]; do sleep 0.5; done
 fi
@@ -147,5 +146,5 @@ if [ -s "$SUMMARY" ]; then
   [ $RECORD = 1 ] && [ -s "$MCAP" ] && args+=(--mcap "$MCAP" --png "$PNG")
   echo "| comm | arrival rate (20 steps) % | arrival rate (10 steps) % | episodes |"
   echo "|---|---|---|---|"
-  python -m owc_sim.graph_report "${args[@]}"
+  python -m owc_bringup.graph_report "${args[@]}"
 fi

@@ -73,7 +73,8 @@ make_venv() {
   # Pure core modules import straight from the source tree (training, tests, benchmarks).
   local site
   site=$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
-  printf '%s\n' "$ROOT/ros2_ws/src/owc_sim" "$ROOT/ros2_ws/src/owc_policy" "$ROOT/ros2_ws/src/owc_hw" \
+  printf '%s\n' "$ROOT/ros2_ws/src/owc_common" "$ROOT/ros2_ws/src/owc_sim" \
+    "$ROOT/ros2_ws/src/owc_policy" "$ROOT/ros2_ws/src/owc_hw" "$ROOT/ros2_ws/src/owc_bringup" \
     > "$site/owc_src.pth"
 }
 
@@ -92,9 +93,41 @@ s#/opt/python/cp311-cp311/lib/python3\.11/site-packages/numpy/_core/include#$npi
 
 src_hash() {
   find "$WS/src" -type f \( -name '*.py' -o -name '*.msg' -o -name '*.srv' -o -name '*.xml' \
-    -o -name '*.txt' -o -name '*.cfg' -o -name '*.json' -o -name '*.pt' -o -name 'resource' \) \
+    -o -name '*.txt' -o -name '*.cfg' -o -name '*.json' -o -name '*.pt' -o -name '*.yaml' \
+    -o -name 'resource' \) \
     -not -path '*/__pycache__/*' -not -path '*/firmware/*' -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1
   find "$WS/src" -path '*/resource/*' -type f | sort | sha256sum | cut -d' ' -f1
+}
+
+prune_stale() {
+  # A module or node moved out of a package (issue 11 moved eight) stays importable from the last
+  # build (setuptools copies into build/<pkg>/build/lib and installs what it finds there): drop
+  # the build copies before building, and afterwards every installed module and executable of
+  # an ament_python package that its sources and entry points no longer have.
+  local pkg dir
+  for dir in "$WS"/src/*/; do
+    pkg=$(basename "$dir")
+    [ -f "$dir/setup.py" ] || continue
+    rm -rf "$WS/build/$pkg/build/lib"
+    [ "${1:-}" = after ] || continue
+    (cd "$WS" && "$VENV/bin/python" - "$pkg" <<'PY'
+import configparser, pathlib, sys
+pkg = sys.argv[1]
+src, inst = pathlib.Path("src") / pkg / pkg, pathlib.Path("install") / pkg / "lib"
+for site in inst.glob(f"python3*/site-packages/{pkg}"):
+    for f in site.rglob("*.py"):
+        if not (src / f.relative_to(site)).exists():
+            f.unlink()
+    for eggs in site.parent.glob(f"{pkg}-*.egg-info/entry_points.txt"):
+        ep = configparser.ConfigParser()
+        ep.read(eggs)
+        keep = set(ep["console_scripts"]) if ep.has_section("console_scripts") else set()
+        for exe in (inst / pkg).glob("*") if (inst / pkg).is_dir() else []:
+            if exe.name not in keep:
+                exe.unlink()
+PY
+    )
+  done
 }
 
 build_ws() {
@@ -103,6 +136,7 @@ build_ws() {
   [ -f "$WS/install/.owc-src-sha256" ] && have=$(cat "$WS/install/.owc-src-sha256")
   if [ "$want" = "$have" ]; then say "colcon: ros2_ws up to date"; return; fi
   say "colcon: building ros2_ws"
+  prune_stale
   # shellcheck disable=SC1091
   . scripts/env.sh
   (cd "$WS" && colcon --log-base log build --event-handlers console_cohesion- summary+ \
@@ -111,6 +145,7 @@ build_ws() {
     die "colcon build of ros2_ws failed. Per-package logs: $log/<package>/stdout_stderr.log
 $(grep -l -iE 'error|failed' "$log"/*/stdout_stderr.log 2>/dev/null | sed 's/^/  see: /')"
   }
+  prune_stale after
   echo "$want" > "$WS/install/.owc-src-sha256"
   say "colcon: built $(find "$WS/install" -maxdepth 1 -name '*_*' -type d | wc -l) packages"
 }

@@ -12,7 +12,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # tests/ros_helpers.py
 
 REPO = Path(__file__).resolve().parents[1]
-for pkg in ("owc_sim", "owc_policy", "owc_hw"):
+for pkg in ("owc_common", "owc_sim", "owc_policy", "owc_hw", "owc_bringup"):
     path = str(REPO / "ros2_ws" / "src" / pkg)
     # First on the path even when the venv's owc_src.pth already lists it (at the end, behind
     # the colcon install that scripts/env.sh puts on PYTHONPATH): tests see the source tree.

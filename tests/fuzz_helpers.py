@@ -1,7 +1,7 @@
 """Helpers of the bad-input, fuzz and kill tests: non-finite fields of any ROS message, the
 nodes' ``diagnostics`` counters, stamps of lockstep ticks, and adversarial field values.
 
-Diagnostics contract (owc_sim.node_io): every node publishes ``diagnostics``
+Diagnostics contract (owc_common.node_io): every node publishes ``diagnostics``
 (diagnostic_msgs/DiagnosticArray) about once a second; one status per node, its values
 ``received.<topic>`` (messages taken in) and ``dropped.<topic>.<field>`` (messages refused
 for that field), integers as text.

@@ -11,7 +11,7 @@ import torch
 
 from owc_hw import sim2real as s2r
 from owc_policy.learning import checkpoint as ckpt
-from owc_sim.safe_torch import TorchFileError, load_data
+from owc_common.safe_torch import TorchFileError, load_data
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = REPO / "ros2_ws/src/owc_policy/checkpoints/simple_spread_maddpg_owc_vc"

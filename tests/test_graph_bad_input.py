@@ -112,7 +112,7 @@ class PolicyRig:
     def tick(self, k, x=0.1, rgb=None, width=None, step=1):
         t = self.types
         rgb = np.zeros(self.W * 3, np.float32) if rgb is None else rgb
-        scan = t["LineScan"](robot_id=0, fov=1.7, view_direction=0.0,
+        scan = t["LineScan"](robot_id=0, fov=math.radians(100.0), view_direction=0.0,
                              width=self.W if width is None else width, rgb=list(map(float, rgb)))
         pose = t["RobotPose"](robot_id=0, x=x, y=0.2, heading=0.0, view_direction=0.0,
                               valid=True)

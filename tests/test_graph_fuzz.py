@@ -23,6 +23,7 @@ pytestmark = pytest.mark.ros
 QOS = 50
 FUZZ_S = 8.0
 W, M = 64, 6                        # the small checkpoint: simple_spread, 3 agents + 3 landmarks
+FOV = math.radians(100.0)           # its camera FOV (LineScan.fov of a good scan, rad)
 FW = REPO / "ros2_ws/src/owc_hw/firmware"
 HARNESS, FIRMWARE = FW / "sim/build/owc_link_sim", FW / "build/owc_link.elf"
 
@@ -72,7 +73,8 @@ def scan_msg(rng, cls, k=None):
         [rng.random() for _ in range(n)], np.float32)
     if k is None and n and rng.random() < 0.5:
         rgb[rng.randrange(n)] = rng.choice([math.nan, math.inf, -1.0, 2.0])
-    m = cls(robot_id=0 if k is not None or rng.random() < 0.9 else 7, fov=1.7,
+    fov = FOV if k is not None or rng.random() < 0.9 else rng.choice([1.7, 0.0, math.nan])
+    m = cls(robot_id=0 if k is not None or rng.random() < 0.9 else 7, fov=fov,
             view_direction=0.0, width=min(width, 2**32 - 1), rgb=rgb.tolist())
     m.header.stamp = stamp(k) if k is not None else _stamp(rng)
     return m
@@ -179,7 +181,7 @@ def test_every_node_survives_fuzz(nodes, ros_node):
     from owc_msgs.msg import OwcLinks
     from std_msgs.msg import Header
 
-    from owc_sim.node_io import latched_qos
+    from owc_common.qos import latched_qos
 
     import rclpy
 

@@ -2,7 +2,7 @@
 others carry on within 0.5 s, in lockstep and in real time.
 
 - SIGKILL: no goodbye; the sim sees the policy's ``cmd`` writer lose liveliness (lease
-  owc_sim.node_io.CMD_WATCH_LEASE_S) and stops that robot. Before: the team froze for
+  owc_common.qos.CMD_WATCH_LEASE_S) and stops that robot. Before: the team froze for
   cmd_timeout_s = 5 s.
 - SIGTERM: the policy sends ``stop``, which the sim honours whatever tick it is stamped with.
   Before: dropped as stale, and the team froze for 5 s.

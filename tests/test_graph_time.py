@@ -15,7 +15,7 @@ def test_clock_links_stamp_and_use_sim_time(ros_context, tmp_path):
     from owc_msgs.msg import EpisodeStatus, OpticalSignal, OwcFrame, OwcLinks
     from rosgraph_msgs.msg import Clock
 
-    from owc_sim.node_io import latched_qos
+    from owc_common.qos import latched_qos
 
     node = ros_context.create_node("time_base")
     sim = NodeProcess("owc_sim", "sim_node", log_dir=tmp_path, namespace="/tm",

@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 import torch
 
+from owc_common.image_codec import image_array, row_to_scan, scan_to_rows
+from owc_common.node_params import ParamError, from_values
 from owc_hw.link import frame_chips
-from owc_hw.transceiver_core import SimLink, Tdma, TransceiverCore, TransceiverParams
+from owc_hw.phy import SimLink
+from owc_hw.transceiver_core import Tdma, TransceiverCore, TransceiverParams
 from owc_policy.agent import Lockstep
 from owc_sim.core import EnvConfig, make_env
-from owc_sim.image_codec import image_array, row_to_scan, scan_to_rows
-from owc_sim.node_params import ParamError, from_values
-from owc_sim.sim_node import SimParams
+from owc_sim.sim_params import SimParams
 from owc_sim.twin import Light, OpticalChannel, SimTwin, placements, stamp_of, tick_of
 
 
@@ -130,7 +131,7 @@ def test_mcap_recording_reads_back_with_its_definitions(tmp_path):
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import Image
 
-    from owc_sim.mcap_record import McapRecorder
+    from owc_bringup.mcap_record import McapRecorder
 
     rec = McapRecorder(str(tmp_path / "t.mcap"))
     rec.add_topic("/robot0/owc/rx", "owc_msgs/msg/OwcFrame")

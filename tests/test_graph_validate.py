@@ -1,4 +1,4 @@
-"""Pure parts of issue 10, no ROS: the nodes' input checks (owc_sim.validate), the drop
+"""Pure parts of issue 10, no ROS: the nodes' input checks (owc_common.validate), the drop
 counters, and the twin's stop / liveliness / timeout policy (owc_sim.twin) on a fake clock.
 
 Messages are SimpleNamespace stand-ins: the checks read fields by attribute only.
@@ -9,7 +9,7 @@ from types import SimpleNamespace as NS
 import numpy as np
 import pytest
 
-from owc_sim import validate as v
+from owc_common import validate as v
 from owc_sim.core import EnvConfig
 from owc_sim.twin import SimTwin, Timeouts
 

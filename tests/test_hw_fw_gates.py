@@ -12,7 +12,7 @@ import pytest
 
 from owc_hw.link import decode_beacon, encode_beacon
 from owc_hw.mcu_bridge import Harness, HarnessError, gates_mask, mask_from_flat, robot_links
-from owc_hw.serial_link import SerialLink
+from owc_hw.phy import SerialLink
 
 FW = Path(__file__).resolve().parents[1] / "ros2_ws/src/owc_hw/firmware"
 HAVE_TOOLS = shutil.which("avr-gcc") and shutil.which("pkg-config") and subprocess.run(

@@ -1,4 +1,4 @@
-"""SerialLink (owc_hw.serial_link): the transceiver's Link over the Arduino protocol, against a
+"""SerialLink (owc_hw.phy): the transceiver's Link over the Arduino protocol, against a
 fake MCU on the other end of a real pty pair (garbage, truncated packets, counters, a vanished
 port), and a Hypothesis fuzz of the host decoder path through an in-memory port."""
 from __future__ import annotations
@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 
 from owc_hw.link import (PacketDecoder, PacketType, cobs_encode, crc16_bytes, encode_beacon,
                          encode_packet)
-from owc_hw.serial_link import SerialLink, firmware_frame_ms
-from owc_sim.node_params import ParamError
+from owc_hw.phy import SerialLink, firmware_frame_ms
+from owc_common.node_params import ParamError
 
 BEACON = encode_beacon(1, 7, 0.25, -0.1, 1.5, [1, 0, 1])
 

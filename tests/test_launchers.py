@@ -1,5 +1,7 @@
-"""One launcher truth: scripts/run_graph.sh and docker/robot.sh take their node parameters from
-scripts/node_params.sh, and what they pass is accepted by the nodes' and SerialLink's own checks.
+"""One launcher truth: scripts/run_graph.sh and docker/robot.sh take their nodes and parameters
+from `owc_graph` of scripts/node_params.sh (the launch description owc_bringup.graph and its
+config/*.yaml, which launch/*.launch.py read too: tests/test_launch_descriptions.py), and what
+they pass is accepted by the nodes' and SerialLink's own checks.
 
 robot.sh once started the serial transceiver without slot_ms: it got the sim link's 25 ms, which
 SerialLink refuses (< 88 ms), so the rig container would have restarted in a loop; the tests
@@ -20,14 +22,15 @@ from typing import Dict, List
 
 import pytest
 
-from owc_hw.serial_link import SerialLink, check_slot_ms, firmware_frame_ms
+from owc_hw.phy import SerialLink, check_slot_ms, firmware_frame_ms
 from owc_hw.transceiver_core import TransceiverParams
 from owc_policy.agent import PolicyParams
-from owc_sim.node_params import ParamError
+from owc_common.node_params import ParamError
 
 REPO = Path(__file__).resolve().parents[1]
 LAUNCHERS = ("scripts/run_graph.sh", "docker/robot.sh")
-# set only in scripts/node_params.sh: a launcher passing one of these itself bypasses it
+# set only by the launch description (owc_bringup.graph + config/*.yaml): a launcher passing
+# one of these itself bypasses it
 SHARED = ("link:=", "slot_ms:=", "n_slots:=", "serial_port:=", "frame_max_age_s:=",
           "checkpoint:=")
 
@@ -80,6 +83,7 @@ def test_both_launchers_take_node_parameters_from_the_one_file():
         code = [ln for ln in (REPO / path).read_text().splitlines()
                 if not ln.lstrip().startswith("#")]
         assert any(re.search(r'^\s*\. "\$\w+/scripts/node_params\.sh"', ln) for ln in code), path
+        assert any(re.search(r"\bowc_graph (sim_twin|rig)\b", ln) for ln in code), path
         for key in SHARED:
             assert not [ln for ln in code if key in ln], f"{path} sets {key} itself"
     assert "COPY scripts scripts" in (REPO / "docker/Dockerfile").read_text()  # in the image

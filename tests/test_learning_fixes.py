@@ -3,6 +3,7 @@ time-limit truncation bootstraps, no contact penalty for a standing agent, an s 
 any value with a gradient at the ends, the asymmetric state critic, theta' from the greedy
 search, delayed actor updates."""
 import math
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -181,7 +182,7 @@ def test_lr_decays_to_the_final_fraction(tmp_path):
 
 def test_bad_optimisation_settings_are_refused():
     for kw, flag in [({"gamma": float("nan")}, "--gamma"), ({"batch_size": 0}, "--batch-size"),
-                     ({"steps": -5}, "--steps"), ({"critic_input": "x"}, "critic_input")]:
+                     ({"steps": -5}, "--steps"), ({"critic_input": "x"}, "--critic-input"), ({"device": "gpu"}, "--device")]:
         with pytest.raises(ValueError, match=flag):
             TrainConfig(**kw)
 
@@ -413,3 +414,25 @@ def test_critic_geometry_is_the_post_move_layout():
     assert math.isfinite(learner.update()["critic_loss0"])
     with pytest.raises(ValueError, match="world_frame_actions"):
         _learner(critic_geometry=True, world_frame_actions=False)
+
+
+def test_device_option_is_checked_and_the_cpu_path_copies_nothing(capsys):
+    from owc_policy.learning.policy import obs_to
+    from owc_policy.learning.train import main as train_main, resolve_device
+    assert resolve_device("cpu") == torch.device("cpu")
+    if not torch.cuda.is_available():  # this machine: a one-line refusal, exit 2
+        with pytest.raises(ValueError, match="no CUDA device"):
+            resolve_device("cuda")
+        with pytest.raises(SystemExit) as e:
+            train_main(["--device", "cuda", "--steps", "64"])
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        assert "--device=cuda" in err and "Traceback" not in err
+    with pytest.raises(SystemExit):
+        train_main(["--device", "tpu"])
+    assert "--device" in capsys.readouterr().err
+    obs = SimpleNamespace(pos=torch.zeros(1, 3, 2), view_dir=torch.zeros(1, 3), note="x")
+    assert obs_to(obs, torch.device("cpu")) is obs  # no copy on the device it is on
+    moved = obs_to(obs, torch.device("meta"))     # another device: every tensor, a new object
+    assert moved is not obs and moved.pos.device.type == "meta" and moved.note == "x"
+    assert obs.pos.device.type == "cpu"

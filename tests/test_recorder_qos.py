@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from owc_sim.recorder_node import subscription_qos
+from owc_bringup.mcap_record import subscription_qos
 from ros_helpers import NodeProcess, spin_until
 
 pytestmark = pytest.mark.ros
@@ -34,7 +34,7 @@ def test_latched_and_best_effort_topics_are_recorded(ros_node, tmp_path):
         String, "/test_rec/lossy", QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
     latched.publish(String(data="links-before-recorder"))  # once, before the recorder exists
     path = tmp_path / "rec.mcap"
-    rec = NodeProcess("owc_sim", "recorder_node", log_dir=tmp_path, params={"path": str(path)})
+    rec = NodeProcess("owc_bringup", "recorder_node", log_dir=tmp_path, params={"path": str(path)})
     try:
         def subscribed():
             return all(ros_node.count_subscribers(t) > 0

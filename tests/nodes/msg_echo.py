@@ -3,7 +3,7 @@ reset_world, so a test in another process can check each type crosses real DDS i
 import rclpy
 
 from owc_msgs import msg as owc_msg
-from owc_sim.node_params import run_node  # the nodes' own main(): Ctrl-C exits 0, race-free
+from owc_common.node_params import run_node  # the nodes' own main(): Ctrl-C exits 0, race-free
 from owc_msgs.srv import ResetWorld
 
 TYPES = ["LineScan", "Beacon", "OwcFrame", "OpticalSignal", "RobotPose", "MoveCommand", "EpisodeStatus"]

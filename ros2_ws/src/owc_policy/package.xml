@@ -8,11 +8,13 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>owc_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>owc_msgs</exec_depend>
+  <exec_depend>owc_common</exec_depend>
+  <exec_depend>owc_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-torch</exec_depend>
-  <exec_depend>owc_sim</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

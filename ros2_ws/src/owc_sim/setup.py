@@ -19,7 +19,6 @@ setup(
     entry_points={
         "console_scripts": [
             "sim_node = owc_sim.sim_node:main",
-            "recorder_node = owc_sim.recorder_node:main",
         ],
     },
 )

@@ -10,89 +10,62 @@ not [H, W, 3] uint8 is dropped and counted on ``diagnostics`` (the node has no i
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from rclpy.node import Node
+from sensor_msgs.msg import Image
 
-from owc_sim.node_params import Finished, ParamError, check_range, declare, run_node
+from owc_common import validate as v
+from owc_common.node_io import Guard, steady_clock
+from owc_common.node_params import Finished, ParamError, declare, run_node
 
-from .camera_source import CameraConfig, CameraError, open_source
+from .camera_source import CameraError, CameraNodeParams, open_source
 
 
-@dataclass
-class CameraNodeParams:
-    source: str = "0"          # device index, /dev/videoN, a file, or picamera2[:N]
-    rate_hz: float = 10.0      # publish rate; a file is replayed at this rate, not its own
-    width: int = 0             # 0 = native size; else frames are resized to width x height
-    height: int = 0
-    loop: bool = True          # replay a file from the start at its end
-    frame_id: str = "camera"
+class CameraNode(Node):
+    """Frames of one camera source on camera/image at rate_hz."""
 
-    def __post_init__(self) -> None:
-        check_range("rate_hz", self.rate_hz, 0.0, 1000.0, low_open=True)
-        check_range("width", self.width, 0)
-        check_range("height", self.height, 0)
+    def __init__(self) -> None:
+        super().__init__("camera")
+        self.p = declare(self, CameraNodeParams)
         try:
-            self.config()
-        except ValueError as e:
-            raise ParamError(f"parameter 'source'/'width'/'height': {e}") from e
+            self.source = open_source(self.p.config())
+        except CameraError as e:
+            raise ParamError(f"parameter 'source' = {self.p.source!r}: {e}") from e
+        self.pub = self.create_publisher(Image, "camera/image", 10)
+        self.guard = Guard(self)
+        self.count = 0
+        self.create_timer(1.0 / self.p.rate_hz, self.tick, clock=steady_clock())
+        self.get_logger().info(f"camera {self.p.source!r} at {self.p.rate_hz} Hz")
 
-    def config(self) -> CameraConfig:
-        return CameraConfig(self.source, self.width, self.height, self.loop)
+    def tick(self) -> None:
+        try:
+            frame = self.source.read()
+        except CameraError as e:
+            if not self.source_is_device():
+                self.get_logger().info(f"{e}: done")
+                raise Finished(str(e)) from e
+            self.get_logger().warn(str(e), throttle_duration_sec=5.0)
+            return
+        frame = self.guard.take("source", v.check_rgb_frame, frame)
+        if frame is None:
+            return
+        h, w, _ = frame.shape
+        msg = Image(height=h, width=w, encoding="rgb8", is_bigendian=0, step=w * 3,
+                    data=frame.tobytes())
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.p.frame_id
+        self.pub.publish(msg)
+        self.count += 1
 
+    def source_is_device(self) -> bool:
+        s = self.p.source
+        return s.isdigit() or s.startswith("/dev/") or s.startswith("picamera2")
 
-def make_node():
-    from rclpy.node import Node
-    from sensor_msgs.msg import Image
-
-    from owc_sim import validate as v
-    from owc_sim.node_io import Guard, steady_clock
-
-    class CameraNode(Node):
-        def __init__(self) -> None:
-            super().__init__("camera")
-            self.p = declare(self, CameraNodeParams)
-            try:
-                self.source = open_source(self.p.config())
-            except CameraError as e:
-                raise ParamError(f"parameter 'source' = {self.p.source!r}: {e}") from e
-            self.pub = self.create_publisher(Image, "camera/image", 10)
-            self.Image, self.v = Image, v
-            self.guard = Guard(self)
-            self.count = 0
-            self.create_timer(1.0 / self.p.rate_hz, self.tick, clock=steady_clock())
-            self.get_logger().info(f"camera {self.p.source!r} at {self.p.rate_hz} Hz")
-
-        def tick(self) -> None:
-            try:
-                frame = self.source.read()
-            except CameraError as e:
-                if not self.source_is_device():
-                    self.get_logger().info(f"{e}: done")
-                    raise Finished(str(e)) from e
-                self.get_logger().warn(str(e), throttle_duration_sec=5.0)
-                return
-            frame = self.guard.take("source", self.v.check_rgb_frame, frame)
-            if frame is None:
-                return
-            h, w, _ = frame.shape
-            msg = self.Image(height=h, width=w, encoding="rgb8", is_bigendian=0, step=w * 3,
-                             data=frame.tobytes())
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.header.frame_id = self.p.frame_id
-            self.pub.publish(msg)
-            self.count += 1
-
-        def source_is_device(self) -> bool:
-            s = self.p.source
-            return s.isdigit() or s.startswith("/dev/") or s.startswith("picamera2")
-
-        def close(self) -> None:
-            self.source.close()
-
-    return CameraNode()
+    def close(self) -> None:
+        self.source.close()
 
 
 def main() -> None:
-    run_node(make_node, "camera_node")
+    run_node(CameraNode, "camera_node")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,8 @@ from typing import Optional, Protocol
 
 import numpy as np
 
+from owc_common.node_params import ParamError, check_range
+
 
 class CameraError(RuntimeError):
     """The source cannot be opened or stopped delivering frames."""
@@ -145,3 +147,25 @@ class _Primed:
 
     def close(self) -> None:
         self.inner.close()
+
+
+@dataclass
+class CameraNodeParams:
+    source: str = "0"          # device index, /dev/videoN, a file, or picamera2[:N]
+    rate_hz: float = 10.0      # publish rate; a file is replayed at this rate, not its own
+    width: int = 0             # 0 = native size; else frames are resized to width x height
+    height: int = 0
+    loop: bool = True          # replay a file from the start at its end
+    frame_id: str = "camera"
+
+    def __post_init__(self) -> None:
+        check_range("rate_hz", self.rate_hz, 0.0, 1000.0, low_open=True)
+        check_range("width", self.width, 0)
+        check_range("height", self.height, 0)
+        try:
+            self.config()
+        except ValueError as e:
+            raise ParamError(f"parameter 'source'/'width'/'height': {e}") from e
+
+    def config(self) -> CameraConfig:
+        return CameraConfig(self.source, self.width, self.height, self.loop)

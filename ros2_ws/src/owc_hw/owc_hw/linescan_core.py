@@ -8,8 +8,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from owc_sim.image_codec import image_array, row_to_scan
-from owc_sim.node_params import ParamError, check_range
+from owc_common.image_codec import image_array, row_to_scan
+from owc_common.node_params import ParamError, check_range
 
 Sim2Real = Callable[[np.ndarray], np.ndarray]  # scan [W, 3] real -> [W, 3] sim-like
 
@@ -20,6 +20,8 @@ class LineScanParams:
     row: int = -1                 # image row that holds the scan; -1 = the middle row
     fov_deg: float = 100.0        # camera FOV written into LineScan.fov
     sim2real_model: str = ""      # Sim2Real model file; "" = none (sim twin)
+    checkpoint: str = ""          # the policy's checkpoint: fov_deg from its world (it must
+                                  # agree when set too); "" = fov_deg as given
 
     def __post_init__(self) -> None:
         check_range("fov_deg", self.fov_deg, 0.0, 360.0, low_open=True)

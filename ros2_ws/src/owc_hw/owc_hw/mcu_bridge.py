@@ -14,8 +14,11 @@ import os
 import select
 import subprocess
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
+
+from owc_common.node_params import ParamError, check_range
 
 FW_DIR = Path("ros2_ws/src/owc_hw/firmware")
 MAX_MCUS = 4
@@ -177,3 +180,22 @@ class Harness:
 def robot_links(links_dir: Path, n: int) -> List[Path]:
     """The pty symlinks of robots 0..n-1: <links_dir>/robotK."""
     return [Path(links_dir) / f"robot{k}" for k in range(n)]
+
+
+@dataclass
+class BridgeParams:
+    n_robots: int = 3                # MCUs, one per robot (2..4)
+    links_dir: str = "/tmp/owc_mcu"  # pty symlinks <links_dir>/robotK
+    harness: str = ""                # "" = $OWC_ROOT/ros2_ws/src/owc_hw/firmware/sim/build/owc_link_sim
+    firmware: str = ""               # "" = $OWC_ROOT/ros2_ws/src/owc_hw/firmware/build/owc_link.elf
+    links_topic: str = "/owc/links"
+    stats_period_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        check_range("n_robots", self.n_robots, 2, 4)
+        check_range("stats_period_s", self.stats_period_s, 0.0, low_open=True)
+        for name in ("harness", "firmware"):
+            path = getattr(self, name)
+            if path and not os.path.isfile(path):
+                raise ParamError(f"parameter '{name}' = {path!r} is invalid: no such file "
+                                 "(build: make -C ros2_ws/src/owc_hw/firmware all sim)")

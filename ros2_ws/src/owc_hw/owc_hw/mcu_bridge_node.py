@@ -15,93 +15,67 @@ lost port and retry. An ``owc/links`` message of the wrong size or with entries 
 """
 from __future__ import annotations
 
-import os
-from dataclasses import dataclass
 from pathlib import Path
 
-from owc_sim.node_params import ParamError, check_range, declare, run_node
+from owc_msgs.msg import OwcLinks
+from rclpy.node import Node
 
-from .mcu_bridge import Harness, gates_mask, robot_links
+from owc_common import validate as v
+from owc_common.node_io import Guard, steady_clock
+from owc_common.node_params import ParamError, declare, run_node
+from owc_common.qos import latched_qos
 
-
-@dataclass
-class BridgeParams:
-    n_robots: int = 3                # MCUs, one per robot (2..4)
-    links_dir: str = "/tmp/owc_mcu"  # pty symlinks <links_dir>/robotK
-    harness: str = ""                # "" = $OWC_ROOT/ros2_ws/src/owc_hw/firmware/sim/build/owc_link_sim
-    firmware: str = ""               # "" = $OWC_ROOT/ros2_ws/src/owc_hw/firmware/build/owc_link.elf
-    links_topic: str = "/owc/links"
-    stats_period_s: float = 5.0
-
-    def __post_init__(self) -> None:
-        check_range("n_robots", self.n_robots, 2, 4)
-        check_range("stats_period_s", self.stats_period_s, 0.0, low_open=True)
-        for name in ("harness", "firmware"):
-            path = getattr(self, name)
-            if path and not os.path.isfile(path):
-                raise ParamError(f"parameter '{name}' = {path!r} is invalid: no such file "
-                                 "(build: make -C ros2_ws/src/owc_hw/firmware all sim)")
+from .mcu_bridge import BridgeParams, Harness, gates_mask, robot_links
 
 
-def make_node():
-    from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from owc_msgs.msg import OwcLinks
+class BridgeNode(Node):
+    """The simavr harness of N MCUs, its optical gates following /owc/links."""
 
-    from owc_sim import validate as v
-    from owc_sim.node_io import Guard, steady_clock
+    def __init__(self) -> None:
+        super().__init__("mcu_bridge")
+        p = self.p = declare(self, BridgeParams)
+        try:
+            self.harness = Harness(robot_links(Path(p.links_dir), p.n_robots),
+                                   harness=p.harness or None, firmware=p.firmware or None,
+                                   gates=0)
+        except FileNotFoundError as e:
+            raise ParamError(f"parameter 'harness'/'firmware': {e}") from e
+        self.guard = Guard(self)
+        self.guard.subscribe(OwcLinks, p.links_topic, self.on_links, latched_qos())
+        self.create_timer(p.stats_period_s, self.on_stats, clock=steady_clock())
+        self.updates = 0
+        self.get_logger().info(
+            f"{p.n_robots} simulated MCUs, ports "
+            f"{', '.join(str(x) for x in self.harness.links)}; gates closed until "
+            f"{p.links_topic}")
 
-    class BridgeNode(Node):
-        def __init__(self) -> None:
-            super().__init__("mcu_bridge")
-            p = self.p = declare(self, BridgeParams)
-            try:
-                self.harness = Harness(robot_links(Path(p.links_dir), p.n_robots),
-                                       harness=p.harness or None, firmware=p.firmware or None,
-                                       gates=0)
-            except FileNotFoundError as e:
-                raise ParamError(f"parameter 'harness'/'firmware': {e}") from e
-            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.guard = Guard(self)
-            self.guard.subscribe(OwcLinks, p.links_topic, self.on_links, qos)
-            self.create_timer(p.stats_period_s, self.on_stats, clock=steady_clock())
-            self.v = v
-            self.updates = 0
-            self.get_logger().info(
-                f"{p.n_robots} simulated MCUs, ports "
-                f"{', '.join(str(x) for x in self.harness.links)}; gates closed until "
-                f"{p.links_topic}")
+    def on_links(self, m) -> None:
+        n = self.p.n_robots
+        data = self.guard.take(self.p.links_topic, v.check_links, m, n)
+        if data is None:
+            return
+        mask = gates_mask([data[r * n:(r + 1) * n] for r in range(n)])
+        if self.harness.set_gates(mask):
+            self.updates += 1
+            self.get_logger().debug(f"gates 0x{mask:x}")
 
-        def on_links(self, m) -> None:
-            n = self.p.n_robots
-            data = self.guard.take(self.p.links_topic, self.v.check_links, m, n)
-            if data is None:
-                return
-            mask = gates_mask([data[r * n:(r + 1) * n] for r in range(n)])
-            if self.harness.set_gates(mask):
-                self.updates += 1
-                self.get_logger().debug(f"gates 0x{mask:x}")
+    def on_stats(self) -> None:
+        s = self.harness.stats()
+        lag = float(s.get("lag_s", 0.0))
+        msg = (f"sim {s.get('sim_s', 0):.1f} s, lag {lag:.3f} s, gates "
+               f"0x{int(s.get('gates', 0)):x}, {self.updates} gate updates")
+        if lag > 0.1:
+            self.get_logger().warn(msg + ": the simulated MCUs run behind real time "
+                                   "(loaded machine)", throttle_duration_sec=30.0)
+        else:
+            self.get_logger().info(msg, throttle_duration_sec=30.0)
 
-        def on_stats(self) -> None:
-            s = self.harness.stats()
-            lag = float(s.get("lag_s", 0.0))
-            msg = (f"sim {s.get('sim_s', 0):.1f} s, lag {lag:.3f} s, gates "
-                   f"0x{int(s.get('gates', 0)):x}, {self.updates} gate updates")
-            if lag > 0.1:
-                self.get_logger().warn(msg + ": the simulated MCUs run behind real time "
-                                       "(loaded machine)", throttle_duration_sec=30.0)
-            else:
-                self.get_logger().info(msg, throttle_duration_sec=30.0)
-
-        def close(self) -> None:
-            self.harness.close()
-
-    return BridgeNode()
+    def close(self) -> None:
+        self.harness.close()
 
 
 def main() -> None:
-    run_node(make_node, "mcu_bridge_node")
+    run_node(BridgeNode, "mcu_bridge_node")
 
 
 if __name__ == "__main__":

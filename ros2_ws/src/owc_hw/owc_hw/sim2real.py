@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from owc_sim.safe_torch import TorchFileError, load_data
+from owc_common.safe_torch import TorchFileError, load_data
 
 from .sim2real_data import collect, load_pairs, resample, synthetic_run
 

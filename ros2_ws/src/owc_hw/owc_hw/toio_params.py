@@ -8,7 +8,7 @@ import asyncio
 from dataclasses import dataclass
 from typing import List, Optional
 
-from owc_sim.node_params import ParamError, check_choice, check_range
+from owc_common.node_params import ParamError, check_choice, check_range
 
 from .mat_frame import TOIO_UNITS_PER_METRE, MatFrame
 from .toio_driver import DriverConfig

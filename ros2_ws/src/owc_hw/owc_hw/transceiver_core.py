@@ -1,32 +1,24 @@
-"""OWC transceiver, pure (no ROS): beacon <-> payload <-> Manchester chips <-> frames, TDMA slots,
-and the ``Link`` seam between the transceiver node and a physical layer.
+"""OWC transceiver, pure (no ROS): beacon <-> payload <-> Manchester chips <-> frames, TDMA slots.
 
 - ``TransceiverCore``: the robot's outgoing beacon (position, view direction, S_j) -> 15-byte
   payload (owc_hw.link.beacon, sequence numbers); received payloads -> ``Decoded`` beacons;
   counts payloads that pass the CRC but are not valid beacons as decode errors.
 - ``Tdma``: slot k of n, each ``slot_s`` long; a transmitter starts only at its own slot's
   start, so two transmitters never overlap (and a frame must fit its slot).
-- ``Link``: ``send(payload)`` puts a frame on the air (sim: returns the chips the node publishes
-  on owc/light_out; serial: hands it to the Arduino and returns None); ``on_light(chips)``
-  (sim: chips the sim channel delivered) and ``poll()`` (serial: frames the Arduino decoded)
-  return good payloads; ``stats()`` the receiver's counters.
-- ``SimLink``: the frame codec and ``FrameReceiver`` of owc_hw.link in software.
-- ``SerialLink`` (owc_hw.serial_link): the Arduino over pyserial (owc_hw.link.McuLink).
+- ``TransceiverParams``: the node's parameters.
+
+The physical layers (``Link``, ``SimLink``, ``SerialLink``) are owc_hw.phy; this module does
+not import it, and the node picks one (``transceiver_node.make_link``).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
+from typing import List, Sequence, Tuple
 
-import numpy as np
+from owc_common.node_params import ParamError, check_choice, check_range
 
-from owc_sim.node_params import ParamError, check_choice, check_range
-
-from .link import (BEACON_LEN, MAX_ENTITIES, FrameReceiver, decode_beacon, encode_beacon,
-                   frame_chips, frame_duration_s)
-
-GUARD_CHIPS = 32  # dark chips between slots: ends any frame a slot cut off
+from .link import BEACON_LEN, MAX_ENTITIES, decode_beacon, encode_beacon, frame_duration_s
 
 
 @dataclass
@@ -101,46 +93,3 @@ class Tdma:
         """Earliest start of the own slot at or after time t (s, any epoch shared by all)."""
         start = math.floor(t / self.cycle) * self.cycle + self.slot * self.slot_s
         return start if start >= t - 1e-9 else start + self.cycle
-
-
-class Link:
-    """What the transceiver node needs from a physical layer (see module doc)."""
-
-    def send(self, payload: bytes) -> Optional[np.ndarray]:
-        raise NotImplementedError
-
-    def on_light(self, chips: np.ndarray) -> List[bytes]:
-        return []
-
-    def poll(self) -> List[bytes]:
-        return []
-
-    def stats(self) -> Tuple[int, int, int]:
-        """(frames_ok, crc_errors, decode_errors) since start."""
-        raise NotImplementedError
-
-    def close(self) -> None:
-        pass
-
-
-class SimLink(Link):
-    def __init__(self) -> None:
-        self.rx = FrameReceiver()
-
-    def send(self, payload: bytes) -> np.ndarray:
-        return frame_chips(payload)
-
-    def on_light(self, chips: np.ndarray) -> List[bytes]:
-        out = self.rx.feed(np.asarray(chips, np.uint8))
-        return out + self.rx.feed(np.zeros(GUARD_CHIPS, np.uint8))  # dark until next slot
-
-    def stats(self) -> Tuple[int, int, int]:
-        s = self.rx.stats
-        return s.frames_ok, s.crc_errors, s.decode_errors
-
-
-def make_link(p: TransceiverParams, slot: int, log=None) -> Link:
-    if p.link == "sim":
-        return SimLink()
-    from .serial_link import SerialLink  # pyserial only where it is used
-    return SerialLink(p.serial_port, slot, p.n_slots, p.slot_ms, log=log)

@@ -16,7 +16,7 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 import torch
 
-from owc_sim.node_params import ParamError, check_choice, check_range
+from owc_common.node_params import ParamError, check_choice, check_range
 
 
 @dataclass

@@ -18,9 +18,8 @@ from pathlib import Path
 from typing import Optional, Tuple, Union
 
 import torch
-from owc_sim.safe_torch import TorchFileError, load_data
+from owc_common.safe_torch import TorchFileError, load_data
 
-from .cli import user_errors
 from .config import ARCH_FIELDS, TrainConfig
 from .features import EnvSpec
 from .policy import Policy
@@ -153,7 +152,8 @@ def main(argv=None) -> None:
     p.add_argument("src")
     p.add_argument("dst", nargs="?")
     a = p.parse_args(argv)
-    with user_errors(p.prog):
+    from .cli import user_errors  # cli is the CLI layer: imported here, not at the top
+    with user_errors(p.prog, CheckpointError):
         _run(p, a)
 
 

@@ -67,17 +67,18 @@ def parse(cls, argv=None, description: Optional[str] = None, extra=None):
 
 
 @contextlib.contextmanager
-def user_errors(prog: str) -> Iterator[None]:
-    """Errors the user can fix (a bad checkpoint or model file, a path that cannot be written)
-    become one line ``prog: error: ...`` and exit 2, as argparse does for a bad flag; bugs
-    keep their traceback."""
-    from .checkpoint import CheckpointError
+def user_errors(prog: str, *kinds: type) -> Iterator[None]:
+    """Errors the user can fix become one line ``prog: error: ...`` and exit 2, as argparse
+    does for a bad flag: the exception types in ``kinds`` (a bad checkpoint: CheckpointError)
+    and OSError (a path that cannot be read or written). Bugs keep their traceback."""
     try:
         yield
-    except CheckpointError as e:
-        fail(prog, str(e))
     except OSError as e:  # an unwritable --out, a missing input file
         fail(prog, f"{e.filename}: {e.strerror}" if e.filename else str(e))
+    except Exception as e:  # noqa: BLE001 - re-raised below unless it is one of ``kinds``
+        if kinds and isinstance(e, kinds):
+            fail(prog, str(e))
+        raise
 
 
 def fail(prog: str, msg: str) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import asdict, dataclass
 from typing import Optional
 
@@ -255,6 +256,12 @@ class TrainConfig:
     """Env steps between checkpoints (and one at the end)."""
     runs_dir: str = "runs"
     """Parent directory of run directories."""
+    device: str = "cpu"
+    """Ours: torch device of the networks and updates: cpu | cuda | cuda:N. The env always
+    steps on the CPU (numba kernels); observations go to the device inside ``Policy.act``
+    and replay batches in ``ReplayBuffer.get``; random draws stay on the CPU generators, so
+    a seed gives the same exploration on any device. Not part of the checkpoint's identity:
+    a run trained on a GPU loads and acts on a CPU."""
     progress: bool = True
     """tqdm progress bar."""
 
@@ -263,7 +270,8 @@ class TrainConfig:
                               ("method", METHODS), ("critic_input", CRITIC_INPUTS),
                               ("g_label", G_LABELS)):
             if getattr(self, name) not in allowed:
-                raise ValueError(f"TrainConfig.{name}={getattr(self, name)!r}: allowed {allowed}")
+                raise ValueError(f"--{name.replace('_', '-')}={getattr(self, name)!r}: allowed "
+                                 f"{', '.join(allowed)}")
         for name in ("steps", "num_envs", "batch_size", "update_every", "policy_delay",
                      "buffer_size", "n_step"):
             v = getattr(self, name)
@@ -278,7 +286,9 @@ class TrainConfig:
         if not 0 < self.gamma < 1:
             raise ValueError(f"--gamma={self.gamma!r}: must be in (0, 1)")
         if self.adv_method is not None and self.adv_method not in METHODS:
-            raise ValueError(f"TrainConfig.adv_method={self.adv_method!r}: allowed {METHODS}")
+            raise ValueError(f"--adv-method={self.adv_method!r}: allowed {', '.join(METHODS)}")
+        if not re.fullmatch(r"cpu|cuda(:\d+)?", self.device):
+            raise ValueError(f"--device={self.device!r}: allowed cpu, cuda or cuda:N")
 
     @property
     def run_name(self) -> str:

@@ -24,7 +24,7 @@ from typing import Optional
 import torch
 from tqdm import tqdm
 
-from .checkpoint import load
+from .checkpoint import CheckpointError, load
 from .config import COMMS, TrainConfig
 from .policy import Policy
 
@@ -134,7 +134,7 @@ def main(argv=None) -> dict:
     from .cli import parse, user_errors
     args = parse(EvalArgs, argv, "Evaluate an owc checkpoint")
     torch.set_num_threads(1)
-    with user_errors("evaluate"):
+    with user_errors("evaluate", CheckpointError):
         cfg, _, policy, _ = load(args.checkpoint)
         if args.out:  # refuse an unwritable --out before the (long) evaluation, not after
             open(args.out, "a").close()

@@ -77,7 +77,7 @@ def agent_vectors(pos, view_dir, topology, heard, comm_pos, comm_dir,
     b, a_obs = pos.shape[:2]
     idx = torch.as_tensor(list(agents), dtype=torch.long, device=pos.device)
     onehot = torch.zeros(b, a_obs, n_agents, device=pos.device)
-    onehot[:, torch.arange(a_obs), idx] = 1.0
+    onehot[:, torch.arange(a_obs, device=pos.device), idx] = 1.0
     state = torch.cat([pos, torch.cos(view_dir)[..., None], torch.sin(view_dir)[..., None],
                        onehot], -1)
     h = heard.float()                                              # [B, A', T, A]
@@ -103,7 +103,7 @@ def g_history(state: torch.Tensor, comm: torch.Tensor, agents: Sequence[int], hi
     b, a_obs = comm.shape[:2]
     c = comm.reshape(b, a_obs, history, n_agents, -1).clone()
     idx = torch.as_tensor(list(agents), dtype=torch.long, device=comm.device)
-    c[:, torch.arange(a_obs), -1, idx, 5:] = 0.0
+    c[:, torch.arange(a_obs, device=comm.device), -1, idx, 5:] = 0.0
     return torch.cat([state, c.reshape(b, a_obs, -1)], -1)
 
 

@@ -151,7 +151,7 @@ class FGTrainer:
         pos2 = state_positions(buf.get("state", nrow, env), e)
         lm, new, old = pos2[:, a:], pos2[:, :a], pos[:, :a]
         cf = new[:, None].repeat(1, a, 1, 1)                            # [N, A(i), A, 2]
-        idx = torch.arange(a)
+        idx = torch.arange(a, device=cf.device)
         cf[:, idx, idx] = old
         r_new = SimpleSpread.team_reward(new, lm)                       # [N]
         r_cf = SimpleSpread.team_reward(cf, lm[:, None])                # [N, A]
@@ -168,7 +168,7 @@ class OffPolicyLearner:
         self.target = copy.deepcopy(policy)
         for p in self.target.parameters():
             p.requires_grad_(False)
-        self.buffer = ReplayBuffer(cfg.buffer_size, cfg.num_envs, generator)
+        self.buffer = ReplayBuffer(cfg.buffer_size, cfg.num_envs, generator, policy.device)
         self.gen = generator
         # Which loss trains the conv encoder (and LSTM): the critic's when it reads the
         # features, else the actor's (the state critic never sees a scan).
@@ -262,24 +262,26 @@ class OffPolicyLearner:
     def _amp(self):
         """bf16 autocast for the encoder and actor passes (TrainConfig.amp_bf16); the critic,
         the targets and the losses stay float32."""
-        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.cfg.amp_bf16)
+        return torch.autocast(self.policy.device.type, dtype=torch.bfloat16,
+                              enabled=self.cfg.amp_bf16)
 
     def _smooth(self, u: torch.Tensor) -> torch.Tensor:
         """TD3 target policy smoothing: clipped Gaussian noise on the target's outputs."""
         if self.cfg.target_noise <= 0:
             return u
-        eps = torch.randn(u.shape, generator=self.gen) * self.cfg.target_noise
+        eps = torch.randn(u.shape, generator=self.gen).to(u.device) * self.cfg.target_noise
         return u + eps.clamp(-self.cfg.target_noise_clip, self.cfg.target_noise_clip)
 
     def sample(self, n: int) -> dict:
         """A batch of n transitions with everything the update reads."""
         buf = self.buffer
         row, env, nrow = buf.sample_index(n)
-        disc = torch.full((n,), self.cfg.gamma)
+        dev = self.policy.device
+        disc = torch.full((n,), self.cfg.gamma, device=dev)
         ret = None
         if self.cfg.n_step > 1:
             ret, k, nrow = buf.n_step(row, env, self.cfg.n_step, self.cfg.gamma)
-            disc = self.cfg.gamma ** k.float()
+            ret, disc = ret.to(dev), (self.cfg.gamma ** k.float()).to(dev)
         a = self.spec.n_agents
         bt = {"row": row, "env": env, "nrow": nrow,
               "x_in": obs_vectors(buf.obs(row, env), None, a),
@@ -390,7 +392,7 @@ class PPOLearner:
         self.cfg, self.spec, self.policy = cfg, spec, policy
         self.gen = generator
         self.buffer = ReplayBuffer(max(cfg.buffer_size // 4, cfg.num_envs * cfg.max_steps * 2),
-                                   cfg.num_envs, generator)
+                                   cfg.num_envs, generator, policy.device)
         self.opts = {ti: torch.optim.Adam(_params(t.encoder, t.attn, t.actor, t.critic,
                                                   t.log_std), lr=cfg.ppo_lr)
                      for ti, t in enumerate(policy.teams)}
@@ -442,11 +444,12 @@ class PPOLearner:
         for ti, team in enumerate(self.policy.teams):
             sel = team.agents
             n = len(sel)
-            rew = d["reward"][rows][:, :, sel]                          # [T, B, n]
-            val = d["value"][rows][:, :, sel]
-            v_final = d["value"][final_row][:, sel]                    # [B, n] V(s_T)
+            dev = self.policy.device  # the rollout lives in the CPU replay; PPO runs on dev
+            rew = d["reward"][rows][:, :, sel].to(dev)                  # [T, B, n]
+            val = d["value"][rows][:, :, sel].to(dev)
+            v_final = d["value"][final_row][:, sel].to(dev)            # [B, n] V(s_T)
             adv = torch.zeros_like(rew)
-            last = torch.zeros(b, n)
+            last = torch.zeros(b, n, device=dev)
             # GAE over one episode; its end is a time limit, so the last step bootstraps
             # from V(s_T) (no state of these tasks is terminal).
             for t in reversed(range(n_t)):
@@ -460,10 +463,10 @@ class PPOLearner:
             e_idx = torch.arange(b)[None].expand(n_t, b).reshape(-1)
             adv_f, ret_f = adv.reshape(flat, n), ret.reshape(flat, n)
             adv_f = (adv_f - adv_f.mean()) / (adv_f.std() + 1e-8)
-            old_logp = d["logp"][rows][:, :, sel].reshape(flat, n)
-            u_old = d["u"][rows][:, :, sel].reshape(flat, n, 2)[..., :team.n_act]
-            th_old = d["theta_rel"][rows][:, :, sel].reshape(flat, n)
-            steps_old = d["steps"][rows].reshape(flat)
+            old_logp = d["logp"][rows][:, :, sel].reshape(flat, n).to(dev)
+            u_old = d["u"][rows][:, :, sel].reshape(flat, n, 2)[..., :team.n_act].to(dev)
+            th_old = d["theta_rel"][rows][:, :, sel].reshape(flat, n).to(dev)
+            steps_old = d["steps"][rows].reshape(flat).to(dev)
             opt = self.opts[ti]
             for _ in range(cfg.ppo_epochs):
                 perm = torch.randperm(flat, generator=self.gen)

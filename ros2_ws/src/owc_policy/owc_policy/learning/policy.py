@@ -14,6 +14,7 @@ absolute theta = view_dir + theta_rel.
 """
 from __future__ import annotations
 
+import copy
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -131,6 +132,19 @@ class TeamModel(nn.Module):
         return torch.cat(parts, -1)
 
 
+def obs_to(obs, device: torch.device):
+    """The observation (an Observation or the replay's namespace) with every tensor on
+    ``device``; the same object when it is there already (the CPU path copies nothing)."""
+    fields = vars(obs)
+    if all(not torch.is_tensor(v) or v.device == device for v in fields.values()):
+        return obs
+    out = copy.copy(obs)
+    for k, v in fields.items():
+        if torch.is_tensor(v):
+            setattr(out, k, v.to(device, non_blocking=True))
+    return out
+
+
 def history_valid(steps: torch.Tensor, history: int) -> torch.Tensor:
     """steps [B] since the episode's reset -> [B, T] float: 1 where the history slot (oldest
     first) holds an observation of this episode, 0 where it is a copy of the reset frame."""
@@ -197,6 +211,11 @@ class Policy(nn.Module):
         self.steps: Optional[torch.Tensor] = None  # [B] act calls since each env's reset
         self.noise_std = 0.0
 
+    @property
+    def device(self) -> torch.device:
+        """Where the networks are (``policy.to(device)``; TrainConfig.device in training)."""
+        return self.max_dist.device
+
     def reset(self, env_mask: Optional[torch.Tensor] = None) -> None:
         """Clear recurrent state and step counts (all envs, or where env_mask [B] is True).
         Call it at every episode start: the step count says which history slots are real."""
@@ -250,6 +269,7 @@ class Policy(nn.Module):
         a_obs = obs.pos.shape[1]
         agents = list(range(a_obs)) if agents is None else list(agents)
         self.check_obs(obs, agents)
+        obs = obs_to(obs, self.device)  # the env's CPU tensors -> the networks' device
         scan_in, state, comm = obs_vectors(obs, agents, self.spec.n_agents)
         b = scan_in.shape[0]
         dev = scan_in.device
@@ -297,9 +317,10 @@ class Policy(nn.Module):
                 k_best = k_best.reshape(b, len(sel))
                 bins_greedy[:, sel] = k_best
                 if not deterministic and vc_random_prob > 0:
-                    rnd = torch.rand(b, len(sel), generator=generator, device=dev)
+                    # drawn on the CPU generator on every device: one seed, one exploration
+                    rnd = torch.rand(b, len(sel), generator=generator).to(dev)
                     k_rand = torch.randint(0, self.cfg.n_directions, (b, len(sel)),
-                                           generator=generator, device=dev)
+                                           generator=generator).to(dev)
                     k_best = torch.where(rnd < vc_random_prob, k_rand, k_best)
                 bins[:, sel] = k_best
                 th = self.angles[k_best]
@@ -307,7 +328,7 @@ class Policy(nn.Module):
             if team.algo == "marl_trans":
                 std = team.log_std.exp()
                 pre = mean if deterministic else mean + std * torch.randn(
-                    mean.shape, generator=generator, device=dev)
+                    mean.shape, generator=generator).to(dev)
                 logp[:, sel] = (-((pre - mean) ** 2) / (2 * std ** 2) - team.log_std
                                 - 0.5 * math.log(2 * math.pi)).sum(-1)
                 value[:, sel] = team.critic(team.actor_input(x, th, valid)).squeeze(-1)
@@ -315,8 +336,8 @@ class Policy(nn.Module):
             else:
                 u = mean
                 if not deterministic and self.noise_std > 0:
-                    u = u + self.noise_std * torch.randn(u.shape, generator=generator,
-                                                         device=dev)
+                    u = u + self.noise_std * torch.randn(u.shape,
+                                                         generator=generator).to(dev)
                 pre = u
             tr, sd = squash(u, team.method, md, th)
             theta_rel[:, sel], s[:, sel] = tr, sd

@@ -26,7 +26,11 @@ _DTYPES = {"scans": torch.uint8, "self_topology": torch.bool, "topology": torch.
 
 class ReplayBuffer:
     def __init__(self, capacity_transitions: int, num_envs: int,
-                 generator: Optional[torch.Generator] = None) -> None:
+                 generator: Optional[torch.Generator] = None,
+                 device: Optional[torch.device] = None) -> None:
+        # rows live in CPU memory (uint8 / bool / float16 compact); ``get`` hands sampled
+        # batches to the learner's device
+        self.device = torch.device("cpu") if device is None else torch.device(device)
         self.rows = max(4, capacity_transitions // num_envs)
         self.num_envs = num_envs
         self.data: Dict[str, torch.Tensor] = {}
@@ -94,7 +98,7 @@ class ReplayBuffer:
         return g, k, (row + k) % self.rows
 
     def get(self, name: str, row: torch.Tensor, env: torch.Tensor) -> torch.Tensor:
-        v = self.data[name][row, env]
+        v = self.data[name][row, env].to(self.device, non_blocking=True)
         if name == "scans":
             return v.float() / 255.0
         if v.dtype in (torch.bool, torch.float16):

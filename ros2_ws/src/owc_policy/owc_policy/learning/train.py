@@ -62,7 +62,8 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
     # 1.8 s instead of 0.1 s per update): a run steps its env on its own thread.
     env.parallel = False
     spec = EnvSpec.from_env(env)
-    policy = Policy(cfg, spec)
+    dev = resolve_device(cfg.device)
+    policy = Policy(cfg, spec).to(dev)  # before the learner: its optimisers hold these params
     learner = make_learner(cfg, spec, policy, gen)
     b = cfg.num_envs
     good = ~env.is_adversary
@@ -129,8 +130,9 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
                     info["theta_rel"][:, sel] = policy.angles[k[:, sel]]
                 else:
                     info["theta_rel"][:, sel] = th_u[:, sel]
-            info["s"] = torch.rand(b, spec.n_agents, generator=gen) * md
-            action = torch.stack([wrap(obs.view_dir + info["theta_rel"]), info["s"]], -1)
+            info["s"] = torch.rand(b, spec.n_agents, generator=gen).to(dev) * md
+            action = torch.stack([wrap(obs.view_dir.to(dev) + info["theta_rel"]), info["s"]],
+                                 -1)
         next_obs, reward, done, env_info = env.step(action)
         next_state = env.state()
         record_step(learner, policy, obs, info, reward, prev_reward, done, state, next_obs,
@@ -193,13 +195,27 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
     return summary
 
 
+def resolve_device(name: str) -> torch.device:
+    """TrainConfig.device -> torch.device; ValueError (one line for the CLI) when this machine
+    has no such device."""
+    dev = torch.device(name)
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"--device={name}: this machine has no CUDA device "
+                             "(torch.cuda.is_available() is False); use --device cpu")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise ValueError(f"--device={name}: only {torch.cuda.device_count()} CUDA "
+                             "device(s) here")
+    return dev
+
+
 def _mean(xs) -> float:
     xs = [x for x in xs if x == x]
     return round(sum(xs) / len(xs), 5) if xs else float("nan")
 
 
 def main(argv: Optional[List[str]] = None) -> Dict:
-    from .cli import parse, user_errors
+    from .cli import fail, parse, user_errors
 
     def extra(p):
         p.add_argument("--resume", action="store_true", help="continue runs/<name>/checkpoint")
@@ -207,9 +223,12 @@ def main(argv: Optional[List[str]] = None) -> Dict:
                        help="episodes of the evaluation written to summary.json (0 = none)")
     cfg, ns = parse(TrainConfig, argv, "Train an owc policy", extra)
     if ns.final_eval_episodes < 0:
-        from .cli import fail
         fail("train", f"--final-eval-episodes={ns.final_eval_episodes}: must be >= 0")
-    with user_errors("train"):  # a bad --resume checkpoint, an unwritable --runs-dir
+    try:
+        resolve_device(cfg.device)
+    except ValueError as e:
+        fail("train", str(e))
+    with user_errors("train", ckpt.CheckpointError):  # a bad --resume checkpoint, an unwritable --runs-dir
         summary = train(cfg, resume=ns.resume, final_eval_episodes=ns.final_eval_episodes)
     print(json.dumps(summary, sort_keys=True))
     return summary

@@ -5,7 +5,7 @@ Each ``check_*`` takes a received message and what the node knows (its robot ind
 and returns the values the node uses, or raises ``Invalid`` naming the first field that fails:
 finite, in range, sizes that agree, ids the node knows. A node drops a message that fails
 (nothing of it is used), counts the drop per field in ``Drops`` and keeps running; the counters
-go out on ``diagnostics`` (owc_sim.node_io). Only fields a node uses are checked.
+go out on ``diagnostics`` (owc_common.node_io). Only fields a node uses are checked.
 
 Ranges are the ones the message definitions give (owc_msgs, one unit per field) with a little
 room where a float32 round trip can land just outside: angles within 2 pi (every user wraps),
@@ -132,12 +132,20 @@ def check_light(m, n_slots: int) -> Tuple[int, np.ndarray, float]:
     return slot, chips.copy(), rate
 
 
-def check_scan(m, robot: int, width: int) -> Tuple[int, np.ndarray]:
-    """owc_msgs/LineScan -> (stamp ns, scan [W, 3] float32 in [0, 1]); W is the policy's."""
+FOV_TOLERANCE = 1e-4                 # rad: LineScan.fov is float32 (radians(100) is off by 5e-8)
+
+
+def check_scan(m, robot: int, width: int, fov: Optional[float] = None
+               ) -> Tuple[int, np.ndarray]:
+    """owc_msgs/LineScan -> (stamp ns, scan [W, 3] float32 in [0, 1]); W and fov (rad, None:
+    not checked) are the policy's checkpoint's: a scan of another camera is another world."""
     same("robot_id", m.robot_id, robot)
     k = stamp_ns("header.stamp", m.header.stamp)
     if m.width != width:
         raise Invalid("width", m.width, f"the policy reads {width} pixels")
+    if fov is not None and not abs(float(m.fov) - fov) <= FOV_TOLERANCE:
+        raise Invalid("fov", m.fov, f"the policy's checkpoint sees {math.degrees(fov):g} deg "
+                      f"({fov:.4f} rad); this scan {math.degrees(float(m.fov)):g} deg")
     rgb = floats("rgb", m.rgb, 3 * width, 0.0, 1.0)
     return k, rgb.astype(np.float32).reshape(width, 3)
 

@@ -1,19 +1,48 @@
-"""MCAP recording of ROS 2 topics, pure (no rclpy): message definitions from the installed .msg
-files (with their dependencies, the way rosbag2 writes them, so Foxglove decodes them) and a
-writer of serialized CDR messages.
+"""MCAP recording of ROS 2 topics, pure (no rclpy): the recorder node's parameters, the QoS it
+requests from a topic's publishers, message definitions from the installed .msg files (with
+their dependencies, the way rosbag2 writes them, so Foxglove decodes them) and a writer of
+serialized CDR messages.
 """
 from __future__ import annotations
 
 import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 from mcap.writer import CompressionType, Writer
+
+from owc_common.node_params import ParamError, check_range
 
 PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
               "int32", "uint32", "int64", "uint64", "string", "wstring"}
 SEP = "=" * 80
+
+
+@dataclass
+class RecorderParams:
+    path: str = "run.mcap"        # output file (its directory must exist)
+    scan_s: float = 0.1           # seconds between topic discovery passes (short: early
+                                  # messages of volatile topics are lost before it)
+
+    def __post_init__(self) -> None:
+        check_range("scan_s", self.scan_s, 0.0, low_open=True)
+        if not Path(self.path).resolve().parent.is_dir():
+            raise ParamError(f"parameter 'path' = {self.path!r}: its directory does not "
+                             "exist; allowed a file path in an existing directory")
+
+
+def subscription_qos(offered: List[Tuple[str, str]]) -> Tuple[str, str]:
+    """(reliability, durability) to request from publishers offering ``offered`` [(reliability,
+    durability)] ('reliable' | 'best_effort', 'transient_local' | 'volatile'): the strongest
+    request every publisher can serve."""
+    if not offered:
+        raise ValueError("no publishers: nothing to match yet")
+    reliability = "reliable" if all(r == "reliable" for r, _ in offered) else "best_effort"
+    durability = ("transient_local" if all(d == "transient_local" for _, d in offered)
+                  else "volatile")
+    return reliability, durability
 
 
 def _share_dirs() -> List[Path]:

@@ -1,10 +1,11 @@
-"""The ROS side that every node of the graph shares: QoS profiles, and ``Guard``, which feeds
-each received message through its check (owc_sim.validate), logs a throttled warning naming
-the field of a dropped one, and publishes the node's counters on ``diagnostics``
-(diagnostic_msgs/DiagnosticArray, relative name) about once a second.
+"""The ROS side that every node of the graph shares: ``Guard``, which feeds each received
+message through its check (owc_common.validate), logs a throttled warning naming the field of
+a dropped one, and publishes the node's counters on ``diagnostics``
+(diagnostic_msgs/DiagnosticArray, relative name) about once a second; and the steady clock of
+the timers that must run in real time. The QoS profiles are owc_common.qos.
 
-rclpy is imported inside the functions, as in owc_sim.node_params, so the module imports
-without ROS.
+rclpy is imported inside the functions, as in owc_common.node_params, so the module imports
+without ROS (the pure checks it wraps are tested without it).
 """
 from __future__ import annotations
 
@@ -12,39 +13,8 @@ import traceback
 from typing import Any, Callable, Dict, Optional
 
 from .node_params import Finished
+from .qos import graph_qos
 from .validate import Drops
-
-DEPTH = 50
-# Liveliness of a policy's ``cmd`` writer (AUTOMATIC: asserted by the DDS threads, so a slow
-# policy stays alive and only a dead or frozen process is lost). The sim requests the lease
-# on a second, watch-only subscription; Fast DDS reports the loss when the reader's lease
-# runs out, so the reader's lease is the stop latency of a killed policy (measured ~0.3 s).
-CMD_OFFERED_LEASE_S = 0.1
-CMD_WATCH_LEASE_S = 0.3
-
-
-def graph_qos():
-    """Every topic of the graph unless said otherwise: reliable, volatile, keep last 50."""
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    return QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def latched_qos():
-    """Reliable, transient local, keep last 1 (a late joiner gets the last value)."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def lease_qos(lease_s: float):
-    """graph_qos with an AUTOMATIC liveliness lease: offered (publisher) or requested
-    (subscriber). A requesting reader matches only writers that offer at most its lease."""
-    from rclpy.duration import Duration
-    from rclpy.qos import LivelinessPolicy
-    q = graph_qos()
-    q.liveliness = LivelinessPolicy.AUTOMATIC
-    q.liveliness_lease_duration = Duration(seconds=lease_s)
-    return q
 
 
 def steady_clock():

@@ -1,9 +1,19 @@
-"""The transceiver's ``Link`` over the Arduino (owc_hw.link.serial_proto.McuLink on pyserial).
+"""The transceiver's physical layers, pure (no ROS): the ``Link`` interface and both of its
+implementations, so that nothing imports back into transceiver_core (issue 11: the circle
+transceiver_core.make_link -> serial_link -> transceiver_core is gone; the factory is in
+transceiver_node).
 
-Pure (no ROS): the transceiver node builds it for ``link:=serial``; tests drive it against a pty
-with a fake MCU in Python, or against the real firmware in simavr (firmware/sim/owc_link_sim).
+- ``Link``: ``send(payload)`` puts a frame on the air (sim: returns the chips the node publishes
+  on owc/light_out; serial: hands it to the Arduino and returns None); ``on_light(chips)``
+  (sim: chips the sim channel delivered) and ``poll()`` (serial: frames the Arduino decoded)
+  return good payloads; ``stats()`` the receiver's counters.
+- ``SimLink``: the frame codec and ``FrameReceiver`` of owc_hw.link in software.
+- ``SerialLink``: the Arduino over pyserial (owc_hw.link.serial_proto.McuLink); pyserial is
+  imported only when a port is opened.
 
-What it does (docs/LINK.md for the packets, docs/RIG.md "Firmware in the loop" for the rig):
+SerialLink (``link:=serial``; tests drive it against a pty with a fake MCU in Python, or
+against the real firmware in simavr, firmware/sim/owc_link_sim). What it does (docs/LINK.md
+for the packets, docs/RIG.md "Firmware in the loop" for the rig):
 
 - start: open ``port`` (a device path or any pyserial URL: ``loop://``, ``socket://h:p``) at
   115200, PING; then SET_SLOT(slot, n_slots, slot_ms) sent at a wall-clock cycle boundary
@@ -35,20 +45,58 @@ import time
 from dataclasses import asdict, dataclass
 from typing import Callable, List, Optional, Tuple
 
-from owc_sim.node_params import ParamError
+import numpy as np
 
-from .link import (BEACON_LEN, DEADMAN_MS, PROTOCOL_VERSION, McuLink, PacketDecoder, PacketType,
-                   check_beacon_payload, parse_rx_frame, parse_stats)
-from .transceiver_core import Link
+from owc_common.node_params import ParamError
 
+from .link import (BEACON_LEN, DEADMAN_MS, OVERHEAD, PROTOCOL_VERSION, FrameReceiver,
+                   McuLink, PacketDecoder, PacketType, check_beacon_payload, frame_chips,
+                   parse_rx_frame, parse_stats)
+
+GUARD_CHIPS = 32  # dark chips between slots: ends any frame a slot cut off
 BAUD = 115200
 FIRMWARE_BIT_RATE = 2000          # firmware/config.h BIT_RATE (fixed in the firmware)
-FRAME_OVERHEAD = 7                 # preamble 2, sync 2, length 1, CRC 2
+
+
+class Link:
+    """What the transceiver node needs from a physical layer (see module doc)."""
+
+    def send(self, payload: bytes) -> Optional[np.ndarray]:
+        raise NotImplementedError
+
+    def on_light(self, chips: np.ndarray) -> List[bytes]:
+        return []
+
+    def poll(self) -> List[bytes]:
+        return []
+
+    def stats(self) -> Tuple[int, int, int]:
+        """(frames_ok, crc_errors, decode_errors) since start."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+
+class SimLink(Link):
+    def __init__(self) -> None:
+        self.rx = FrameReceiver()
+
+    def send(self, payload: bytes) -> np.ndarray:
+        return frame_chips(payload)
+
+    def on_light(self, chips: np.ndarray) -> List[bytes]:
+        out = self.rx.feed(np.asarray(chips, np.uint8))
+        return out + self.rx.feed(np.zeros(GUARD_CHIPS, np.uint8))  # dark until next slot
+
+    def stats(self) -> Tuple[int, int, int]:
+        s = self.rx.stats
+        return s.frames_ok, s.crc_errors, s.decode_errors
 
 
 def firmware_frame_ms(payload_len: int = BEACON_LEN) -> int:
     """firmware/config.h FRAME_MS(n): ms on air; the firmware skips a frame longer than a slot."""
-    return -(-(FRAME_OVERHEAD + payload_len) * 8000 // FIRMWARE_BIT_RATE)
+    return -(-(OVERHEAD + payload_len) * 8000 // FIRMWARE_BIT_RATE)  # ceil
 
 
 def open_serial(port: str):
@@ -111,7 +159,7 @@ class SerialLink(Link):
                              f"({DEADMAN_MS} ms)")
         self.port_name, self.slot, self.n_slots, self.slot_ms = port, slot, n_slots, ms
         self.cycle_s = n_slots * ms / 1000.0
-        self.log = log or logging.getLogger("owc_hw.serial_link")
+        self.log = log or logging.getLogger("owc_hw.phy")
         self.heartbeat_s, self.beacon_timeout_s = heartbeat_s, beacon_timeout_s
         self.reconnect_s, self.realign_s, self.align = reconnect_s, realign_s, align
         self.opener, self.clock, self.wall = opener, clock, wall

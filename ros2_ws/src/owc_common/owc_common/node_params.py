@@ -17,13 +17,10 @@ import sys
 from dataclasses import MISSING, fields
 from typing import Any, Callable, Sequence
 
+from .errors import Finished, ParamError
 
-class ParamError(ValueError):
-    """A bad node parameter: the message names the parameter and what is allowed."""
-
-
-class Finished(Exception):
-    """Raised from a callback when a node has done its work (e.g. the sim ran its episodes)."""
+__all__ = ["Finished", "ParamError", "check_choice", "check_range", "declare", "from_values",
+           "robot_index", "run_node"]
 
 
 def check_choice(name: str, value: Any, allowed: Sequence[Any]) -> None:
@@ -75,8 +72,11 @@ def from_values(cls, values: dict):
         raise ParamError(str(e)) from e
 
 
-def declare(node, cls):
-    """Declare every field of ``cls`` on ``node`` and return the validated instance."""
+def declare(node, cls, world: bool = False):
+    """Declare every field of ``cls`` on ``node`` and return the validated instance.
+
+    world: the node's world fields (task, n_agents, fov_deg, ...) come from its ``checkpoint``
+    parameter when set; one set explicitly that disagrees is refused (owc_common.world)."""
     from rcl_interfaces.msg import ParameterDescriptor
 
     values = {}
@@ -90,6 +90,9 @@ def declare(node, cls):
     unknown = sorted(k for k in overrides if k not in known and k != "use_sim_time")
     if unknown:
         raise ParamError(f"unknown parameter(s) {unknown}: allowed {sorted(known)}")
+    if world:
+        from .world import with_world
+        values = with_world(values, explicit=set(overrides) & known)
     return from_values(cls, values)
 
 

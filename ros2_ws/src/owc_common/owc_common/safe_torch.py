@@ -26,9 +26,13 @@ def load_data(path: Union[str, Path], what: str = "torch file") -> Any:
         raise TorchFileError(f"{f}: not a {what} (not a zip archive: truncated, or another "
                              "kind of file)")
     try:
-        bad_member = zipfile.ZipFile(f).testzip()
+        with zipfile.ZipFile(f) as z:
+            names, bad_member = z.namelist(), z.testzip()
     except (zipfile.BadZipFile, OSError, EOFError) as e:
         raise TorchFileError(f"{f}: damaged {what} ({e})") from None
+    if not any(n.endswith("/data.pkl") for n in names):  # a zip, but no torch.save archive
+        raise TorchFileError(f"{f}: not a {what} (a zip archive without torch's data.pkl: "
+                             "another kind of file, e.g. an .npz)")
     if bad_member is not None:
         raise TorchFileError(f"{f}: damaged {what} (CRC mismatch in {bad_member})")
     try:

@@ -1,7 +1,7 @@
 """Figures of a graph run, no ROS needed: arrival rates from the sim node's episode summary
 (JSON lines) and a PNG of the trajectories from the run's MCAP file.
 
-    python -m owc_sim.graph_report --summary run.jsonl [--mcap run.mcap --png run.png]
+    python -m owc_bringup.graph_report --summary run.jsonl [--mcap run.mcap --png run.png]
         [--label owc]   # prints one Markdown table row + a JSON line
 """
 from __future__ import annotations
