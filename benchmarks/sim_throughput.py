@@ -1,6 +1,8 @@
 """Env-steps/s of owc_sim.core simple_spread (N = 3, OWC, 64-pixel scans over 100 deg for every
 agent every step) at B = 1, 64, 1024, 4096, against MPE2 simple_spread_v3 (B = 1) and VMAS
-simple_spread (B = 1024, no camera), each with resets every 20 steps.
+simple_spread (B = 1024, no camera), each with resets every 20 steps. The owc rows use the
+default EnvConfig (float32 scans); ``owc_b1024_u8`` is B = 1024 with uint8 scans
+(EnvConfig.scan_dtype, the env training and evaluation use).
 
 Two rounds with the same thread count for everyone: 1 thread (torch.set_num_threads and
 numba.set_num_threads), then every core of the machine (``--threads``; owc_sim then splits
@@ -45,9 +47,10 @@ def timed(step, batch: int, seconds: float, warmup: int = 5) -> float:
     return n * batch / (time.perf_counter() - t0)
 
 
-def bench_owc(batch: int, seconds: float) -> float:
+def bench_owc(batch: int, seconds: float, scan_dtype: str = "float32") -> float:
     env = make_env(EnvConfig(task="simple_spread", batch_size=batch, n_agents=3, comm="owc",
-                             fov_deg=100.0, scan_width=64, max_steps=20, seed=0))
+                             fov_deg=100.0, scan_width=64, max_steps=20, seed=0,
+                             scan_dtype=scan_dtype))
     env.reset()
     gen = torch.Generator().manual_seed(0)
     acts = torch.rand(16, batch, 3, 2, generator=gen) * torch.tensor([2 * math.pi, 0.2])
@@ -130,6 +133,9 @@ def main() -> None:
         for b in (1, 64, 1024, 4096):
             res[f"owc_b{b}{sfx}"] = median(lambda: bench_owc(b, args.seconds))
             print(f"owc_sim simple_spread OWC B={b:5d}: {res[f'owc_b{b}{sfx}']:>10} env-steps/s")
+        res[f"owc_b1024_u8{sfx}"] = median(lambda: bench_owc(1024, args.seconds, "uint8"))
+        print(f"owc_sim simple_spread OWC B= 1024, uint8 scans: {res[f'owc_b1024_u8{sfx}']:>10} "
+              "env-steps/s")
         refs = [("vmas_b1024", lambda: bench_vmas(1024, args.seconds))]
         if threads == 1:
             refs.insert(0, ("mpe2_b1", lambda: bench_mpe2(args.seconds)))
@@ -143,13 +149,15 @@ def main() -> None:
                 res[key + "_error"] = f"{type(exc).__name__}: {exc}"
                 print(f"{key}: could not run: {res[key + '_error']}")
         if res.get("vmas_b1024" + sfx):
-            res["ratio_b1024_vs_vmas" + sfx] = round(res["owc_b1024" + sfx]
-                                                     / res["vmas_b1024" + sfx], 3)
+            for own in ("", "_u8"):
+                res[f"ratio_b1024{own}_vs_vmas{sfx}"] = round(
+                    res[f"owc_b1024{own}{sfx}"] / res["vmas_b1024" + sfx], 3)
     if res.get("mpe2_b1"):
         res["ratio_b1_vs_mpe2"] = round(res["owc_b1"] / res["mpe2_b1"], 2)
     goals = [("ratio_b1_vs_mpe2", 10.0, "B=1 vs MPE2, 1 thread (goal >= 10x)")]
-    goals += [("ratio_b1024_vs_vmas" + ("" if t == 1 else f"_t{t}"), 1.0,
-               f"B=1024 vs VMAS, {t} thread(s) (goal >= 1x)") for t in rounds]
+    goals += [(f"ratio_b1024{own}_vs_vmas" + ("" if t == 1 else f"_t{t}"), 1.0,
+               f"B=1024{' uint8 scans' if own else ''} vs VMAS, {t} thread(s) (goal >= 1x)")
+              for t in rounds for own in ("", "_u8")]
     lines = []
     for key, goal, text in goals:
         if key in res:
@@ -168,6 +176,8 @@ def write_markdown(path: Path, res: dict, rounds: list, verdicts: list, args) ->
                                           for t in rounds) + " |"
     rows = [head, "|---|" + "---|" * len(rounds)]
     names = [(f"owc_sim simple_spread OWC, B = {b}", f"owc_b{b}") for b in (1, 64, 1024, 4096)]
+    names.insert(3, ("owc_sim simple_spread OWC, B = 1024, uint8 scans (training's env)",
+                     "owc_b1024_u8"))
     names += [("MPE2 simple_spread_v3, B = 1", "mpe2_b1"),
               ("VMAS simple_spread, B = 1024 (no camera)", "vmas_b1024")]
     for label, key in names:
@@ -181,7 +191,8 @@ def write_markdown(path: Path, res: dict, rounds: list, verdicts: list, args) ->
             f"{m['load_15m']} at the start); each "
             f"figure the median of {args.repeats} runs of {args.seconds:g} s. simple_spread, "
             "N = 3, OWC links, 64-pixel scans over 100 deg for every agent every step, resets "
-            "every 20 steps.", ""] + rows + ["", *[f"- {v}" for v in verdicts], ""]
+            "every 20 steps; owc rows with the default float32 scans unless they say uint8 "
+            "(EnvConfig.scan_dtype).", ""] + rows + ["", *[f"- {v}" for v in verdicts], ""]
     path.write_text("\n".join(text))
 
 

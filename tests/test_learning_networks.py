@@ -187,3 +187,43 @@ def test_checkpoint_roundtrip_and_refusals(tmp_path):
         ckpt.load_policy(tmp_path / "s.pt")
     with pytest.raises(ckpt.CheckpointError, match="no checkpoint"):
         ckpt.load_policy(tmp_path / "nothing")
+
+
+def test_uint8_scans_give_the_float_network_inputs_bit_for_bit():
+    # Training's env has uint8 scans (EnvConfig.scan_dtype, evaluate.env_config); the learner
+    # converts at its input: every value the conv encoder, the scan bearings, the actions and
+    # the replay see must be the float scans' exactly.
+    from owc_policy.learning.features import entity_pixels, scan_float, scan_input
+    from owc_policy.learning.replay import ReplayBuffer
+    from owc_sim.core import EnvConfig, make_env
+    codes = torch.arange(256)
+    ref = codes.float() / 255.0  # how make_palette turns its 0..255 codes into floats
+    for n in (1, 3, 17, 256, 4099):  # scalar and vectorised division paths alike
+        v = codes[torch.arange(n) % 256]
+        assert torch.equal(scan_float(v.to(torch.uint8)), ref[v])
+        assert torch.equal(scan_float(v.to(torch.uint8)), v.float() / 255.0)
+    obs = random_obs()
+    u8 = Observation(**{**obs.to_dict(), "scans": torch.round(obs.scans * 255).to(torch.uint8)})
+    assert torch.equal(scan_input(u8.scans), scan_input(obs.scans))
+    pal = torch.tensor(spec().palette)
+    for a, b in zip(entity_pixels(u8.scans, pal, 1.7), entity_pixels(obs.scans, pal, 1.7)):
+        assert torch.equal(a, b)
+    pol = Policy(TrainConfig(**SMALL), spec())
+    act, info = pol.act(obs, return_info=True)
+    pol.reset()
+    act8, info8 = pol.act(u8, return_info=True)
+    assert torch.equal(act, act8)
+    assert all(torch.equal(info[k], info8[k]) for k in info if torch.is_tensor(info[k]))
+    # the env's two dtypes, and what the replay hands back for each
+    envs = [make_env(EnvConfig(batch_size=8, seed=4, scan_dtype=d)) for d in ("float32", "uint8")]
+    o32, o8 = [e.reset() for e in envs]
+    assert o8.scans.dtype == torch.uint8 and torch.equal(scan_float(o8.scans), o32.scans)
+    assert torch.equal(scan_input(o8.scans), scan_input(o32.scans))
+    bufs = [ReplayBuffer(64, 8) for _ in range(2)]
+    z = torch.zeros(8, 3)
+    for buf, o in zip(bufs, (o32, o8)):
+        for _ in range(3):
+            buf.add(o, z, z, z.long(), z, z, torch.zeros(8, dtype=torch.bool))
+    row, env = torch.tensor([0, 1, 2]), torch.tensor([0, 5, 7])
+    assert torch.equal(bufs[0].data["scans"], bufs[1].data["scans"])
+    assert torch.equal(bufs[0].get("scans", row, env), bufs[1].get("scans", row, env))

@@ -99,3 +99,33 @@ def test_one_robot_observation_gives_the_batched_action(tmp_path):
         one = ob.update(obs.scans[0, k, -1], obs.pos[0, k], float(obs.view_dir[0, k]), msgs)
         pol.reset()  # robot k's first step too
         assert torch.allclose(pol.act(one, agents=[k])[0, 0], full[0, k], atol=1e-5)
+
+
+def test_uint8_env_scans_train_exactly_as_float_ones(tmp_path, monkeypatch):
+    # Training's env hands out uint8 scans (evaluate.env_config); the learner converts them at
+    # its input. A run on the float scans of the same env must end with the same weights, the
+    # same losses and the same evaluation, bit for bit.
+    import csv
+
+    from owc_policy.learning import evaluate as ev_mod
+    from owc_policy.learning import train as train_mod
+    real = ev_mod.env_config
+    runs = {}
+    for dtype in ("uint8", "float32"):
+        def cfg_of(*a, _dtype=dtype, **k):
+            c = real(*a, **k)
+            c.scan_dtype = _dtype
+            return c
+        monkeypatch.setattr(ev_mod, "env_config", cfg_of)
+        monkeypatch.setattr(train_mod, "env_config", cfg_of)
+        cfg = tiny(tmp_path / dtype, steps=240)
+        out = train(cfg, final_eval_episodes=16)
+        rows = list(csv.DictReader(open(tmp_path / dtype / cfg.run_name / "metrics.csv")))
+        pol = ckpt.load_policy(tmp_path / dtype / cfg.run_name / "checkpoint")
+        ev = {k: v for k, v in out["eval"].items() if k != "wall_s"}
+        runs[dtype] = (ev, [{k: v for k, v in r.items()
+                                      if k not in ("wall_s", "steps_per_s")} for r in rows],
+                       pol.state_dict())
+    (e8, m8, w8), (e32, m32, w32) = runs["uint8"], runs["float32"]
+    assert e8 == e32 and m8 == m32
+    assert w8.keys() == w32.keys() and all(torch.equal(w8[k], w32[k]) for k in w8)

@@ -13,7 +13,7 @@ from owc_sim.core import TASKS, EnvConfig, kernels, make_env, outputs
 pytestmark = pytest.mark.skipif(not kernels.HAVE_NUMBA, reason="numba not installed")
 
 COMMS = [("owc", {}), ("full", {}), ("none", {}), ("owc", dict(owc_ber=0.002)),
-         ("owc", dict(owc_max_range=0.8, rx_fov_deg=140.0))]
+         ("owc", dict(owc_max_range=0.8, rx_fov_deg=140.0)), ("owc", dict(scan_dtype="uint8"))]
 
 
 def _pair(task, comm, extra, batch, seed=2, **kw):
@@ -121,6 +121,34 @@ def test_fused_reset_of_chosen_envs_equals_unfused(task, comm, extra):
     for idx in ([3], [0, 8, 4], torch.tensor([2, 2]), []):
         _equal(fused.reset(env_index=idx), ref.reset(env_index=idx), idx)
         _same_state(fused, ref, idx)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_uint8_scans_are_the_float_scans_on_every_path(task, block_size):
+    # EnvConfig.scan_dtype = "uint8" (training's env): the same colours as 0..255 on the fused,
+    # parallel, unfused and torch paths (uint8 / 255 is the float scan bit for bit), every
+    # other field unchanged.
+    g = torch.Generator().manual_seed(3)
+    for path in ("fused", "parallel", "unfused", "torch"):
+        cfg = dict(task=task, batch_size=40, seed=4, max_steps=6)
+        f32, u8 = make_env(EnvConfig(**cfg)), make_env(EnvConfig(**cfg, scan_dtype="uint8"))
+        for e in (f32, u8):
+            e.parallel = path == "parallel"
+            e.fused = path in ("fused", "parallel")
+            if path == "torch":
+                e.use_numba = e.world.use_numba = False
+        outs = [f32.reset(), u8.reset()]
+        for k in range(14):
+            o32, o8 = outs
+            assert o8.scans.dtype == torch.uint8, (path, k)
+            assert torch.equal(o8.scans.float() / 255.0, o32.scans), (path, k)
+            for name, value in o32.to_dict().items():
+                if name != "scans":
+                    assert torch.equal(value, getattr(o8, name)), (path, k, name)
+            act = _act(f32, g)
+            outs = [f32.step(act)[0], u8.step(act)[0]]
+            if k % 6 == 5:
+                outs = [f32.reset(env_index=[1, 30]), u8.reset(env_index=[1, 30])]
 
 
 @pytest.mark.parametrize("task", TASKS)

@@ -6,9 +6,13 @@ from pettingzoo.test import parallel_api_test
 from owc_sim.core.pettingzoo_env import parallel_env
 
 
-def test_parallel_api():
-    env = parallel_env(task="predator_prey", scan_width=16, max_steps=5)
+@pytest.mark.parametrize("scan_dtype", ["float32", "uint8"])
+def test_parallel_api(scan_dtype):
+    env = parallel_env(task="predator_prey", scan_width=16, max_steps=5, scan_dtype=scan_dtype)
     parallel_api_test(env, num_cycles=12)
+    obs, _ = env.reset(seed=0)
+    assert obs["agent_0"]["scans"].dtype == np.dtype(scan_dtype)
+    assert env.observation_space("agent_0").contains(obs["agent_0"])
 
 
 def test_episode_and_spaces():

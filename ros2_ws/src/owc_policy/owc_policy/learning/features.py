@@ -65,10 +65,17 @@ class EnvSpec:
         return self.history * self.n_agents * (5 + self.n_entities)
 
 
+def scan_float(scans: torch.Tensor) -> torch.Tensor:
+    """Scans as float RGB in [0, 1]: uint8 ones (EnvConfig.scan_dtype = "uint8", the replay)
+    divided by 255, which gives the env palette's float values bit for bit (each colour is
+    k/255 and both are the same float32 division); float ones as they are."""
+    return scans.float() / 255.0 if scans.dtype == torch.uint8 else scans.float()
+
+
 def scan_input(scans: torch.Tensor) -> torch.Tensor:
-    """[B, A, T, W, 3] -> [B, A, T*3, W] float."""
+    """[B, A, T, W, 3] (float in [0, 1] or uint8) -> [B, A, T*3, W] float in [0, 1]."""
     b, a, t, w, c = scans.shape
-    return scans.float().permute(0, 1, 2, 4, 3).reshape(b, a, t * c, w)
+    return scan_float(scans).permute(0, 1, 2, 4, 3).reshape(b, a, t * c, w)
 
 
 def agent_vectors(pos, view_dir, topology, heard, comm_pos, comm_dir,
@@ -108,12 +115,15 @@ def g_history(state: torch.Tensor, comm: torch.Tensor, agents: Sequence[int], hi
 
 
 def entity_pixels(scans: torch.Tensor, palette: torch.Tensor, fov: float):
-    """Each entity's pixels in scans [..., W, 3]: (count [..., M], mean pixel angle [..., M]
-    rad from the view direction, 0 where unseen). Pixel k looks along d + fov/2 - (k + 0.5)
-    fov / W (ARCHITECTURE.md). Colours are compared as uint8 codes, as
-    ``owc_sim.core.topology_from_scan`` does."""
+    """Each entity's pixels in scans [..., W, 3] (float in [0, 1] or uint8): (count [..., M],
+    mean pixel angle [..., M] rad from the view direction, 0 where unseen). Pixel k looks
+    along d + fov/2 - (k + 0.5) fov / W (ARCHITECTURE.md). Colours are compared as uint8
+    codes, as ``owc_sim.core.topology_from_scan`` does."""
     w = scans.shape[-2]
-    s8 = torch.round(scans * 255).to(torch.int64)
+    if scans.dtype == torch.uint8:
+        s8 = scans.to(torch.int64)
+    else:
+        s8 = torch.round(scans * 255).to(torch.int64)
     p8 = torch.round(palette * 255).to(torch.int64)
     code_s = (s8[..., 0] * 256 + s8[..., 1]) * 256 + s8[..., 2]          # [..., W]
     code_p = (p8[:, 0] * 256 + p8[:, 1]) * 256 + p8[:, 2]                # [M]

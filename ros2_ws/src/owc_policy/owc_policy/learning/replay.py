@@ -18,6 +18,8 @@ from typing import Dict, Optional
 
 import torch
 
+from .features import scan_float
+
 OBS_FIELDS = ("scans", "pos", "view_dir", "self_topology", "topology", "heard", "comm_pos",
               "comm_dir")
 _DTYPES = {"scans": torch.uint8, "self_topology": torch.bool, "topology": torch.bool,
@@ -47,7 +49,8 @@ class ReplayBuffer:
     def add(self, obs, theta_rel, s, bins, reward, prev_reward, done,
             rnn: Optional[Dict[int, tuple]] = None, final: bool = False, **extra) -> None:
         row = {f: getattr(obs, f) for f in OBS_FIELDS}
-        row["scans"] = torch.round(row["scans"] * 255.0)
+        if row["scans"].dtype != torch.uint8:  # float scans in [0, 1]; uint8 as they are
+            row["scans"] = torch.round(row["scans"] * 255.0)
         row.update(theta_rel=theta_rel, s=s, bins=bins, reward=reward,
                    prev_reward=prev_reward, done=done, **extra)
         for ti, (h, c) in (rnn or {}).items():
@@ -100,7 +103,7 @@ class ReplayBuffer:
     def get(self, name: str, row: torch.Tensor, env: torch.Tensor) -> torch.Tensor:
         v = self.data[name][row, env].to(self.device, non_blocking=True)
         if name == "scans":
-            return v.float() / 255.0
+            return scan_float(v)
         if v.dtype in (torch.bool, torch.float16):
             return v.float()
         return v

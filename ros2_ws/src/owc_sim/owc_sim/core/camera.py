@@ -59,9 +59,15 @@ def cast_rays(agent_pos: torch.Tensor, view_dir: torch.Tensor, ent_pos: torch.Te
 
 
 def scans_from_hits(hit: torch.Tensor, palette: torch.Tensor) -> torch.Tensor:
-    """hit [B, A, W] long, palette [E, 3] -> scan [B, A, W, 3] RGB in [0, 1]."""
+    """hit [B, A, W] long, palette [E, 3] -> scan [B, A, W, 3] RGB in [0, 1] (a uint8 palette,
+    ``palette_uint8``, gives a uint8 scan in 0..255)."""
     ext = torch.cat([palette, palette.new_tensor([BACKGROUND])], 0)  # [E + 1, 3]
     return ext[hit]
+
+
+def palette_uint8(palette: torch.Tensor) -> torch.Tensor:
+    """The palette [E, 3] in [0, 1] as uint8 0..255 (exact: every colour is k/255)."""
+    return torch.round(palette * 255).to(torch.uint8)
 
 
 def topology_from_hits(hit: torch.Tensor, n_ent: int) -> torch.Tensor:
@@ -72,14 +78,18 @@ def topology_from_hits(hit: torch.Tensor, n_ent: int) -> torch.Tensor:
 
 
 def topology_from_scan(scan: torch.Tensor, palette: torch.Tensor) -> torch.Tensor:
-    """S from a scan alone: scan [..., W, 3] in [0, 1], palette [M, 3] -> [..., M] float.
+    """S from a scan alone: scan [..., W, 3] in [0, 1] (or uint8 0..255), palette [M, 3] in
+    [0, 1] -> [..., M] float.
 
     Colours are compared after rounding to uint8 so that a scan that went through an 8-bit
     image (ROS sensor_msgs/Image) gives the same answer as the float scan. Numpy input works.
     """
-    scan = torch.as_tensor(scan, dtype=torch.float32)
+    scan = torch.as_tensor(scan)
     palette = torch.as_tensor(palette, dtype=torch.float32, device=scan.device)
-    s8 = torch.round(scan * 255).to(torch.int64)  # [..., W, 3]
+    if scan.dtype == torch.uint8:
+        s8 = scan.to(torch.int64)
+    else:
+        s8 = torch.round(scan.to(torch.float32) * 255).to(torch.int64)  # [..., W, 3]
     p8 = torch.round(palette * 255).to(torch.int64)  # [M, 3]
     code_s = (s8[..., 0] * 256 + s8[..., 1]) * 256 + s8[..., 2]  # [..., W]
     code_p = (p8[:, 0] * 256 + p8[:, 1]) * 256 + p8[:, 2]  # [M]

@@ -11,6 +11,7 @@ from typing import Optional
 
 TASKS = ("simple_spread", "predator_prey", "keep_away")
 COMM_MODES = ("full", "owc", "none")
+SCAN_DTYPES = ("float32", "uint8")
 
 
 def _fail(name: str, value: object, allowed: str) -> None:
@@ -25,6 +26,9 @@ class EnvConfig:
     comm: str = "owc"                    # one of COMM_MODES
     fov_deg: float = 100.0               # camera FOV, degrees, (0, 360]
     scan_width: int = 64                 # W, pixels per line scan
+    scan_dtype: str = "float32"          # Observation.scans: "float32" RGB in [0, 1], or
+    # "uint8" the same colours as 0..255 (exact: palette values are k/255; a quarter of the
+    # bytes). The learner converts at its network input (features.scan_input), bit for bit.
     max_steps: int = 20                  # episode length; done[b] when reached
     seed: int = 0                        # seeds the generator when make_env gets none
     device: str = "cpu"
@@ -49,6 +53,8 @@ class EnvConfig:
             _fail("task", self.task, f"one of {TASKS}")
         if self.comm not in COMM_MODES:
             _fail("comm", self.comm, f"one of {COMM_MODES}")
+        if self.scan_dtype not in SCAN_DTYPES:
+            _fail("scan_dtype", self.scan_dtype, f"one of {SCAN_DTYPES}")
         for name in ("batch_size", "n_agents", "scan_width", "max_steps", "history",
                      "owc_frame_bits"):
             value = getattr(self, name)

@@ -11,7 +11,7 @@ from typing import Dict, Optional, Sequence, Tuple, Union
 import numpy as np
 import torch
 
-from .camera import cast_rays, owc_links, scans_from_hits, topology_from_hits
+from .camera import cast_rays, owc_links, palette_uint8, scans_from_hits, topology_from_hits
 from . import kernels
 from .config import EnvConfig
 from .fast import FastPath
@@ -39,6 +39,7 @@ class BatchedEnv:
         self.fov = math.radians(cfg.fov_deg)  # rad
         self.rx_fov = math.radians(cfg.rx_fov_deg if cfg.rx_fov_deg is not None else cfg.fov_deg)
         self.history = History(cfg.history)
+        self.scan_dtype = torch.uint8 if cfg.scan_dtype == "uint8" else torch.float32
         self._hit: Optional[torch.Tensor] = None  # [B, A, W] entity index per pixel
         self._heard: Optional[torch.Tensor] = None  # [B, A, A] bool
         # numba kernels on CPU (see kernels.py); the torch reference otherwise. With numba,
@@ -166,20 +167,25 @@ class BatchedEnv:
         if self.use_numba:
             n_b, n_a, width = self.batch_size, w.n_agents, self.cfg.scan_width
             hit = torch.empty(n_b, n_a, width, dtype=torch.long)
-            scan = torch.empty(n_b, n_a, width, 3)
+            scan = torch.empty(n_b, n_a, width, 3, dtype=self.scan_dtype)
             s_self = torch.empty(n_b, n_a, w.n_entities)
             kernels.sense_kernel(w.agent_pos.numpy(), w.view_dir.numpy(), w.pos.numpy(),
-                                 w.radius.numpy(), w.palette.numpy(), self.fov, width,
-                                 hit.numpy(), scan.numpy(), s_self.numpy())
+                                 w.radius.numpy(), self._scan_palette().numpy(), self.fov,
+                                 width, hit.numpy(), scan.numpy(), s_self.numpy())
             self._hit = hit
         else:
             self._hit = cast_rays(w.agent_pos, w.view_dir, w.pos, w.radius, self.fov,
                                   self.cfg.scan_width)
-            scan = scans_from_hits(self._hit, w.palette)
+            scan = scans_from_hits(self._hit, self._scan_palette())
             s_self = topology_from_hits(self._hit, w.n_entities)
         self._heard = self.owc_links()
         frame = frame_fields(scan, w.agent_pos, w.view_dir, s_self, self._heard)
         return frame, (w.agent_pos.clone(), w.view_dir.clone(), s_self)
+
+    def _scan_palette(self) -> torch.Tensor:
+        """The palette [E, 3] in the dtype of Observation.scans (EnvConfig.scan_dtype)."""
+        p = self.world.palette
+        return palette_uint8(p) if self.scan_dtype == torch.uint8 else p
 
     def owc_links(self) -> torch.Tensor:
         """heard [B, A, A] bool for the current state (the ROS sim node's optical channel)."""

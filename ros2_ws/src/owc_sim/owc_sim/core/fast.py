@@ -45,7 +45,8 @@ class FastPath:
         b, a, e, t, wd = cfg.batch_size, w.n_agents, w.n_entities, cfg.history, cfg.scan_width
         self.task = cfg.task
         f32 = np.float32
-        palette = np.concatenate([w.palette.numpy(), np.zeros((1, 3), f32)])  # + background
+        pal = env._scan_palette().numpy()  # in the scans' dtype (EnvConfig.scan_dtype)
+        palette = np.concatenate([pal, np.zeros((1, 3), pal.dtype)])  # + background
         self.consts = tuple(np.array(c, order="C") for c in (  # copies
             w.radius.numpy(), w._pair.numpy(), w._push.numpy(), palette,
             w.max_distance.numpy(), (~w.is_adversary).numpy()))
@@ -75,7 +76,7 @@ class FastPath:
         self.n_draw = 3 * a + 2 * (e - a)  # uniform draws per placed env
         f32t, boolt = torch.float32, torch.bool
         # Observation fields (history ones are ring buffers), then reward, done, info
-        specs = [((b, a, t, wd, 3), f32t, True), ((b, a, 2), f32t, False),
+        specs = [((b, a, t, wd, 3), env.scan_dtype, True), ((b, a, 2), f32t, False),
                  ((b, a), f32t, False), ((b, a, e), f32t, False), ((b, a, t, a, e), f32t, True),
                  ((b, a, t, a), boolt, True), ((b, a, t, a, 2), f32t, True),
                  ((b, a, t, a), f32t, True),
@@ -182,9 +183,10 @@ class FastPath:
             res = (o[8], o[9], o[10], o[11], self._dummy[1])
         else:
             res = (o[8], o[9], o[10], self._dummy[0], o[11])
+        f = pool.flats
         self._run(kernels.step_kernel, kernels.step_kernel_par,
                   action, st, self.consts, self.params, hist, pk, fill_all, outs,
-                  (o[1], o[2], o[3]), res, kk, self.hits, draw)
+                  (f[1], f[2], f[3]), res, kk, self.hits, draw)
         if changed:
             self._commit(st)
         g = pool.step_views(kk)
@@ -214,10 +216,10 @@ class FastPath:
         draw = self._draw()
         pool = self.pool
         kk, outs, hist, pk, fill_all = self._take(reset=True)
-        o = pool.arrays
+        f = pool.flats
         self._run(kernels.reset_kernel, kernels.reset_kernel_par,
                   place, idx, u, self.lo, self.scale, st, self.consts, self.params, mask,
-                  fill_all, hist, pk, outs, (o[1], o[2], o[3]), kk, self.hits, draw)
+                  fill_all, hist, pk, outs, (f[1], f[2], f[3]), kk, self.hits, draw)
         if changed:
             self._commit(st)
         self.prev = (outs, kk, pool.block)

@@ -3,19 +3,25 @@
 
 Two layers:
 
-- per-env helpers (``_overlap_env``, ``_contact_env``, ``_sense_env``, ``_owc_env``): the
-  arithmetic, written once;
+- range helpers (``_sense_range``, ``_owc_range``, ``_contact_envs``, ``_overlap_range``,
+  ...): the arithmetic, written once; each does its part for a range of envs of the batch
+  arrays;
 - batched kernels built from them: the separate ones (``sense_kernel``, ``owc_kernel``,
   ``contact_kernel``, ``overlap_kernel``; used by ``World`` and by the env's unfused numba
   path), and the fused ones (``step_kernel``, ``reset_kernel`` and their ``*_par`` versions
   over numba's threads) that do a whole env step or reset in one call (see ``fast.py``).
 
+The helpers loop over envs themselves and index the batch arrays ([B, ...]) directly, with no
+array view or array argument per env: numba counts the references to an array each variable
+is bound to with atomic operations, and in functions this size its pruning pass leaves them
+in; per env they had cost about a third of a fused step.
+
 They share one file on purpose: numba's on-disk cache notices edits only in the file of the
 function it compiled, so a helper edited in another file would leave stale machine code.
 
 Every kernel works env by env, so an env's result never depends on the batch it sits in.
-The camera paints each entity only over the pixels its angular extent can cover, then tests
-those rays exactly (same quadratic as the torch reference), nearest hit wins.
+The camera looks at each entity only over the pixels its angular extent can cover and tests
+rays exactly (same quadratic as the torch reference), nearest hit wins (_sense_range).
 Float32 state is computed in float32 where the torch reference does (kinematics, rewards), so
 the fused step reproduces the unfused numba path bit for bit (tests/test_sim_fast.py).
 """
@@ -47,7 +53,7 @@ TASK_CODE = {"simple_spread": 0, "predator_prey": 1, "keep_away": 2}
 COMM_CODE = {"full": 0, "owc": 1, "none": 2}
 
 
-# -- per-env helpers ------------------------------------------------------------------------
+# -- helpers ---------------------------------------------------------------------------------
 @njit(cache=True)
 def pixel_offsets(fov, width, co, so):
     """cos / sin of each pixel's angle offset from the view direction (co, so [W] float64)."""
@@ -78,252 +84,335 @@ def _atan2(y, x):
 ANGLE_SLACK = 1e-4  # rad added to a disc's half-angle for _atan2's error (1.2e-5)
 
 
-@njit(cache=True)
-def _sense_env(pos, view_dir, ent_pos, radius, fov, width, co, so, zbuf, hit, topo):
-    """One env: pos [>=A,2] agents, view_dir [A], ent_pos [E,2] -> hit [A,W] (E = nothing),
-    topo [A,E] (in place); zbuf [W] scratch. The caller paints the scan from hit.
+# A disc whose rays all hit as one run of pixels (see _sense_range): -c >= |w|^2 * REGULAR
+# makes t > 0 exactly t_ca > 0 in float64 (c = r^2 - |w|^2 < 0, t = t_ca - sqrt(t_ca^2 + c));
+# the other two bounds keep the change of t_ca^2 + c from one pixel to the next (~2 r L step)
+# some 1e5 times above its rounding (~1e-15 |w|^2), so rounding can move a run's end pixel
+# but never split the run.
+REGULAR = 2.0 ** -38
 
-    Each disc is tested only over the pixels its angular extent can cover (plus one pixel
-    and ANGLE_SLACK each side), with the torch reference's quadratic: t = t_ca - sqrt(disc)."""
-    n_a = view_dir.shape[0]
+
+@njit(cache=True, inline="always")
+def _tca(cd, sd, cok, sok, wx, wy):
+    """t_ca of a pixel ray (view cos / sin cd, sd turned by the pixel offset cok, sok) and a
+    disc centre w (camera frame), exactly as the torch reference (camera.cast_rays) forms it."""
+    return (cd * cok - sd * sok) * wx + (sd * cok + cd * sok) * wy
+
+
+@njit(cache=True)
+def _sense_range(b0, b1, agent_pos, cs, ent_pos, radius, fov, co, so, hits, topo, t_base,
+                 scan, s_base, palette):
+    """Camera of envs b0..b1-1: agent_pos [B,>=A,2], cs [B,A,2] float32 cos / sin of the view
+    directions, ent_pos [B,E,2] -> hits [B,A,W] (E = nothing), S at topo[t_base + (b*A + i)*E
+    + m] (1 = seen) and the scan at scan[s_base + ((b*A + i)*W + k)*3 + c] (palette [>=E,3] in
+    the scan's dtype; background 0).
+
+    Rays are tested with the torch reference's quadratic (t = t_ca - sqrt(t_ca^2 + c)),
+    nearest hit wins, a tie keeps the earlier entity: the hits of a per-pixel loop over all
+    discs, bit for bit. Each disc is looked at only over the pixels its angular extent can
+    cover (plus one pixel and ANGLE_SLACK each side). For a disc in front of the camera that
+    is not degenerate (REGULAR) the pixels it hits are one run: its two ends are found with
+    the exact test and the pixels between are taken without one (no sqrt); only where two
+    discs claim a pixel are their distances computed and compared. Other discs (the camera
+    on a disc's edge, an extent wrapping round the back of a wide FOV) test every pixel."""
+    n_a = cs.shape[1]
     n_e = radius.shape[0]
+    width = hits.shape[2]
     step = fov / width
+    step2 = step * step
     # FOV < 180 deg: every pixel ray lies in the wedge between the two FOV edges, so a disc
     # wholly outside one edge's half-plane (by > 1e-6 m) can hit no pixel: skip its trig.
     cull = fov < math.pi
     ce, se = math.cos(fov / 2), math.sin(fov / 2)
-    for i in range(n_a):
-        px, py, d = pos[i, 0], pos[i, 1], view_dir[i]
-        cd, sd = math.cos(d), math.sin(d)
-        for k in range(width):
-            hit[i, k] = n_e
-        for m in range(n_e):
-            topo[i, m] = 0.0
-        overwrote = False
-        for m in range(n_e):
-            wx, wy = ent_pos[m, 0] - px, ent_pos[m, 1] - py
-            d2 = wx * wx + wy * wy
-            r = radius[m]
-            r2 = r * r
-            if d2 <= r2:  # disc under the camera (or the agent itself)
-                continue
-            fx, fy = cd * wx + sd * wy, cd * wy - sd * wx  # camera frame: forward, left
-            if cull and (fy * ce - fx * se > r + 1e-6 or -fy * ce - fx * se > r + 1e-6):
-                continue
-            rel = _atan2(fy, fx)  # bearing from the view direction, (-pi, pi]
-            half = _atan2(r, math.sqrt(d2 - r2)) + ANGLE_SLACK  # asin(r / d) + slack
-            wrap = fov / 2 + half + abs(rel) > math.pi  # extent may cross the back
-            for si in range(3 if wrap else 1):
-                shift = 0.0 if si == 0 else (-2 * math.pi if si == 1 else 2 * math.pi)
-                lo = (fov / 2 - (rel + shift) - half) / step - 0.5
-                hi = (fov / 2 - (rel + shift) + half) / step - 0.5
-                k0 = max(0, int(math.floor(lo)) - 1)
-                k1 = min(width - 1, int(math.ceil(hi)) + 1)
-                for k in range(k0, k1 + 1):
-                    t_ca = (cd * co[k] - sd * so[k]) * wx + (sd * co[k] + cd * so[k]) * wy
-                    disc = t_ca * t_ca + (r2 - d2)
-                    if disc < 0.0:
-                        continue
-                    if hit[i, k] < n_e:  # t < z <=> sqrt(disc) > t_ca - z: no sqrt to lose
-                        gap = t_ca - zbuf[k]
-                        if gap >= 0.0 and disc * (1.0 + 1e-9) <= gap * gap:
-                            continue  # (the margin leaves near-ties to the exact test)
-                    t = t_ca - math.sqrt(disc)
-                    if t > 0.0 and (hit[i, k] == n_e or t < zbuf[k]):
-                        overwrote = overwrote or hit[i, k] < n_e
-                        zbuf[k] = t
-                        hit[i, k] = m
-                        topo[i, m] = 1.0
-        if overwrote:  # a disc may have lost every pixel it had: count again
-            for m in range(n_e):
-                topo[i, m] = 0.0
-            for k in range(width):
-                if hit[i, k] < n_e:
-                    topo[i, hit[i, k]] = 1.0
-
-
-@njit(cache=True)
-def _owc_env(pos, view_dir, ent_pos, radius, can_comm, cos_half, max_range2, heard):
-    """One env: OWC links as camera.owc_links(mode="owc") without BER -> heard [A,A]."""
-    n_a = view_dir.shape[0]
-    n_e = radius.shape[0]
-    for i in range(n_a):
-        px, py = pos[i, 0], pos[i, 1]
-        hx, hy = math.cos(view_dir[i]), math.sin(view_dir[i])
-        for j in range(n_a):
-            if i == j:
-                heard[i, j] = True
-                continue
-            heard[i, j] = False
-            if not (can_comm[i] and can_comm[j]):
-                continue
-            sx, sy = pos[j, 0] - px, pos[j, 1] - py
-            len2 = sx * sx + sy * sy
-            if sx * hx + sy * hy < math.sqrt(len2) * cos_half - 1e-9 or len2 > max_range2:
-                continue
-            ok = True
-            for m in range(n_e):
-                r2 = radius[m] * radius[m]
-                wx, wy = ent_pos[m, 0] - px, ent_pos[m, 1] - py
-                vx, vy = ent_pos[m, 0] - pos[j, 0], ent_pos[m, 1] - pos[j, 1]
-                if wx * wx + wy * wy <= r2 or vx * vx + vy * vy <= r2:
-                    continue  # under Rx or under Tx
-                f = (wx * sx + wy * sy) / max(len2, 1e-12)
-                f = min(1.0, max(0.0, f))
-                dx, dy = wx - f * sx, wy - f * sy
-                if dx * dx + dy * dy < r2:
-                    ok = False
-                    break
-            heard[i, j] = ok
-
-
-@njit(cache=True)
-def _contact_env(pos, n_agents, radius, pair, push, iterations, half_size, shift):
-    """One env: Jacobi overlap resolution of agents (pos [E,2] in place), shift [A,2] scratch.
-    Agents are clamped into the field after every pass (and once with 0 passes, as the torch
-    reference World.resolve_contacts does)."""
-    n_e = pos.shape[0]
-    for _ in range(iterations):
-        for i in range(n_agents):
-            sx, sy = 0.0, 0.0
-            for m in range(n_e):
-                if not pair[i, m]:
-                    continue
-                dx, dy = pos[i, 0] - pos[m, 0], pos[i, 1] - pos[m, 1]
-                d2, rs = dx * dx + dy * dy, radius[i] + radius[m]
-                if d2 > rs * rs * 1.000001:  # clearly apart: skip the sqrt (the margin
-                    continue                 # leaves the boundary to the exact test below)
-                dist = math.sqrt(d2)
-                depth = rs - dist
-                if depth <= 0.0:
-                    continue
-                if dist > 1e-9:
-                    sx += push[i, m] * depth * dx / dist
-                    sy += push[i, m] * depth * dy / dist
-                else:
-                    sx += push[i, m] * depth
-            shift[i, 0], shift[i, 1] = sx, sy
-        for i in range(n_agents):
-            for c in range(2):
-                pos[i, c] = min(half_size, max(-half_size, pos[i, c] + shift[i, c]))
-    if iterations == 0:
-        for i in range(n_agents):
-            for c in range(2):
-                pos[i, c] = min(half_size, max(-half_size, pos[i, c]))
-
-
-@njit(cache=True)
-def _overlap_env(pos, n_agents, radius, pair, contact):
-    """One env: contact [A,E] bool = agent i overlaps entity m (pair mask applied)."""
-    n_e = pos.shape[0]
-    for i in range(n_agents):
-        for m in range(n_e):
-            dx, dy = pos[i, 0] - pos[m, 0], pos[i, 1] - pos[m, 1]
-            rs = radius[i] + radius[m]
-            contact[i, m] = pair[i, m] and dx * dx + dy * dy < rs * rs
-
-
-@njit(cache=True)
-def _reward_env(task, pos, contact, n_a, thr, pen, ever, rew):
-    """Reward [A] of the step just taken and the info of env b -> (ever, f, f2, flag)."""
-    n_e = pos.shape[0]
-    if task == 0:  # simple_spread: eq. (1) shared, minus own contacts with other agents
-        dsum = np.float32(0.0)
-        cnt = 0
-        for m in range(n_a, n_e):
-            best = np.float32(np.inf)
-            for i in range(n_a):
-                dx, dy = pos[m, 0] - pos[i, 0], pos[m, 1] - pos[i, 1]
-                d = np.float32(math.sqrt(np.float32(dx * dx + dy * dy)))
-                if d < best:
-                    best = d
-            dsum = np.float32(dsum + best)
-            if best < thr:
-                cnt += 1
-        team = -dsum
+    sw = 3 * width
+    usw = np.uint64(sw)
+    zbuf = np.empty(width)  # distance of each pixel's hit; NaN: not computed (a run pixel)
+    ew = np.empty((n_e, 3))  # w (camera frame) and c of each disc in view
+    cnt = np.empty(n_e, np.int64)  # pixels each disc holds
+    for b in range(b0, b1):
         for i in range(n_a):
-            c = 0
+            px, py = agent_pos[b, i, 0], agent_pos[b, i, 1]
+            cd, sd = cs[b, i, 0], cs[b, i, 1]
+            # unsigned flat indices: numba wraps negative signed ones, which keeps these
+            # loops from becoming one vector store (or a memset)
+            base = np.uint64(s_base + (b * n_a + i) * sw)
+            for k in range(width):
+                hits[b, i, k] = n_e
+            for q in range(usw):
+                scan[base + q] = 0
+            for m in range(n_e):
+                cnt[m] = 0
+            for m in range(n_e):
+                wx, wy = ent_pos[b, m, 0] - px, ent_pos[b, m, 1] - py
+                d2 = wx * wx + wy * wy
+                r = radius[m]
+                r2 = r * r
+                if d2 <= r2:  # disc under the camera (or the agent itself)
+                    continue
+                fx, fy = cd * wx + sd * wy, cd * wy - sd * wx  # camera frame: forward, left
+                if cull and (fy * ce - fx * se > r + 1e-6 or -fy * ce - fx * se > r + 1e-6):
+                    continue
+                rel = _atan2(fy, fx)  # bearing from the view direction, (-pi, pi]
+                half = _atan2(r, math.sqrt(d2 - r2)) + ANGLE_SLACK  # asin(r / d) + slack
+                c = r2 - d2
+                ew[m, 0], ew[m, 1], ew[m, 2] = wx, wy, c
+                wrap = fov / 2 + half + abs(rel) > math.pi  # extent may cross the back
+                run = (not wrap) and -c >= d2 * REGULAR and r2 >= 1e-6 * d2 and \
+                    r2 * -c * step2 >= 1e-20 * d2 * d2
+                p0, p1, p2 = palette[m, 0], palette[m, 1], palette[m, 2]
+                for si in range(3 if wrap else 1):
+                    shift = 0.0 if si == 0 else (-2 * math.pi if si == 1 else 2 * math.pi)
+                    lo = (fov / 2 - (rel + shift) - half) / step - 0.5
+                    hi = (fov / 2 - (rel + shift) + half) / step - 0.5
+                    k0 = max(0, int(math.floor(lo)) - 1)
+                    k1 = min(width - 1, int(math.ceil(hi)) + 1)
+                    if run:  # the ends of the run (hit: t_ca^2 + c >= 0 and t_ca > 0)
+                        while k0 <= k1:
+                            t_ca = _tca(cd, sd, co[k0], so[k0], wx, wy)
+                            if t_ca * t_ca + c >= 0.0 and t_ca > 0.0:
+                                break
+                            k0 += 1
+                        while k1 > k0:
+                            t_ca = _tca(cd, sd, co[k1], so[k1], wx, wy)
+                            if t_ca * t_ca + c >= 0.0 and t_ca > 0.0:
+                                break
+                            k1 -= 1
+                    for k in range(k0, k1 + 1):
+                        t = math.nan
+                        if not run:
+                            t_ca = _tca(cd, sd, co[k], so[k], wx, wy)
+                            disc = t_ca * t_ca + c
+                            if disc < 0.0:
+                                continue
+                            t = t_ca - math.sqrt(disc)
+                            if not t > 0.0:
+                                continue
+                        e = hits[b, i, k]
+                        if e < n_e:  # taken: the nearer keeps it
+                            z = zbuf[k]
+                            if math.isnan(z):
+                                t_ca = _tca(cd, sd, co[k], so[k], ew[e, 0], ew[e, 1])
+                                z = t_ca - math.sqrt(t_ca * t_ca + ew[e, 2])
+                            if math.isnan(t):
+                                t_ca = _tca(cd, sd, co[k], so[k], wx, wy)
+                                t = t_ca - math.sqrt(t_ca * t_ca + c)
+                            if not t < z:
+                                zbuf[k] = z
+                                continue
+                            cnt[e] -= 1
+                        hits[b, i, k] = m
+                        zbuf[k] = t
+                        cnt[m] += 1
+                        p = base + np.uint64(3 * k)
+                        scan[p], scan[p + np.uint64(1)], scan[p + np.uint64(2)] = p0, p1, p2
+            t0 = np.uint64(t_base + (b * n_a + i) * n_e)
+            for m in range(n_e):
+                topo[t0 + np.uint64(m)] = 1.0 if cnt[m] > 0 else 0.0
+
+
+@njit(cache=True)
+def _owc_range(b0, b1, agent_pos, cs, ent_pos, radius, can_comm, cos_half, max_range2,
+               heard):
+    """OWC links of envs b0..b1-1 as camera.owc_links(mode="owc") without BER -> heard
+    [B,A,A]; cs [B,A,2] float32 cos / sin of the view directions."""
+    n_a = cs.shape[1]
+    n_e = radius.shape[0]
+    for b in range(b0, b1):
+        for i in range(n_a):
+            px, py = agent_pos[b, i, 0], agent_pos[b, i, 1]
+            hx, hy = cs[b, i, 0], cs[b, i, 1]
             for j in range(n_a):
-                if contact[i, j]:
-                    c += 1
-            rew[i] = np.float32(team - pen * np.float32(c))
-        n_l = n_e - n_a
-        cov = np.float32(cnt) / np.float32(n_l) if n_l > 0 else np.float32(np.nan)
-        return ever, cov, dsum, False
+                if i == j:
+                    heard[b, i, j] = True
+                    continue
+                heard[b, i, j] = False
+                if not (can_comm[i] and can_comm[j]):
+                    continue
+                sx, sy = agent_pos[b, j, 0] - px, agent_pos[b, j, 1] - py
+                len2 = sx * sx + sy * sy
+                if sx * hx + sy * hy < math.sqrt(len2) * cos_half - 1e-9 or len2 > max_range2:
+                    continue
+                ok = True
+                for m in range(n_e):
+                    r2 = radius[m] * radius[m]
+                    wx, wy = ent_pos[b, m, 0] - px, ent_pos[b, m, 1] - py
+                    vx, vy = ent_pos[b, m, 0] - agent_pos[b, j, 0], \
+                        ent_pos[b, m, 1] - agent_pos[b, j, 1]
+                    if wx * wx + wy * wy <= r2 or vx * vx + vy * vy <= r2:
+                        continue  # under Rx or under Tx
+                    f = (wx * sx + wy * sy) / max(len2, 1e-12)
+                    f = min(1.0, max(0.0, f))
+                    dx, dy = wx - f * sx, wy - f * sy
+                    if dx * dx + dy * dy < r2:
+                        ok = False
+                        break
+                heard[b, i, j] = ok
+
+
+@njit(cache=True)
+def _view_cs(b0, b1, view_dir, cs):
+    """cs [B,A,2] float32 <- cos / sin of view_dir [B,A] (float32, as the kinematics has them)
+    for envs b0..b1-1."""
+    for b in range(b0, b1):
+        for i in range(view_dir.shape[1]):
+            cs[b, i, 0], cs[b, i, 1] = math.cos(view_dir[b, i]), math.sin(view_dir[b, i])
+
+
+@njit(cache=True)
+def _contact_envs(envs, pos, n_agents, radius, pair, push, iterations, half_size):
+    """Jacobi overlap resolution of the agents of envs [n] (pos [B,E,2] in place). Agents are
+    clamped into the field after every pass (and once with 0 passes, as the torch reference
+    World.resolve_contacts does). A pass that changes no coordinate leaves every later pass
+    the same positions, so those are skipped."""
+    n_e = pos.shape[1]
+    shift = np.empty((n_agents, 2))
+    for r in range(envs.shape[0]):
+        b = envs[r]
+        for _ in range(iterations):
+            for i in range(n_agents):
+                sx, sy = 0.0, 0.0
+                for m in range(n_e):
+                    if not pair[i, m]:
+                        continue
+                    dx, dy = pos[b, i, 0] - pos[b, m, 0], pos[b, i, 1] - pos[b, m, 1]
+                    d2, rs = dx * dx + dy * dy, radius[i] + radius[m]
+                    if d2 > rs * rs * 1.000001:  # clearly apart: skip the sqrt (the margin
+                        continue                 # leaves the boundary to the exact test)
+                    dist = math.sqrt(d2)
+                    depth = rs - dist
+                    if depth <= 0.0:
+                        continue
+                    if dist > 1e-9:
+                        sx += push[i, m] * depth * dx / dist
+                        sy += push[i, m] * depth * dy / dist
+                    else:
+                        sx += push[i, m] * depth
+                shift[i, 0], shift[i, 1] = sx, sy
+            moved = False
+            for i in range(n_agents):
+                for c in range(2):
+                    v = min(half_size, max(-half_size, pos[b, i, c] + shift[i, c]))
+                    moved = moved or v != pos[b, i, c]
+                    pos[b, i, c] = v
+            if not moved:
+                break
+        if iterations == 0:
+            for i in range(n_agents):
+                for c in range(2):
+                    pos[b, i, c] = min(half_size, max(-half_size, pos[b, i, c]))
+
+
+@njit(cache=True)
+def _overlap_range(b0, b1, pos, n_agents, radius, pair, contact):
+    """contact [B,A,E] bool of envs b0..b1-1: agent i overlaps entity m (pair mask applied)."""
+    n_e = pos.shape[1]
+    for b in range(b0, b1):
+        for i in range(n_agents):
+            for m in range(n_e):
+                dx, dy = pos[b, i, 0] - pos[b, m, 0], pos[b, i, 1] - pos[b, m, 1]
+                rs = radius[i] + radius[m]
+                contact[b, i, m] = pair[i, m] and dx * dx + dy * dy < rs * rs
+
+
+@njit(cache=True)
+def _reward_range(b0, b1, task, pos, contact, n_a, thr, pen, ever, kk, rew, o_f, o_f2, o_b):
+    """Reward rew[kk, b] [A] of the step just taken and the info (o_f, o_f2, o_b [K,B]) of envs
+    b0..b1-1; ever [B] (predator_prey: caught, keep_away: reached) updated."""
+    n_e = pos.shape[1]
     n = n_a - 1
-    if task == 1:  # predator_prey: +-10 per good agent touching the adversary
-        c = 0
-        for i in range(n):
-            if contact[i, n]:
-                c += 1
-        catches = np.float32(10.0) * np.float32(c)
-        for i in range(n):
-            rew[i] = catches
-        rew[n] = -catches
-        ever = ever or c > 0
-        return ever, np.float32(1.0) if ever else np.float32(0.0), np.float32(0.0), ever
-    # keep_away: target is entity n + 1
-    good = np.float32(np.inf)
-    adv = np.float32(0.0)
-    for i in range(n + 1):
-        dx, dy = pos[i, 0] - pos[n + 1, 0], pos[i, 1] - pos[n + 1, 1]
-        d = np.float32(math.sqrt(np.float32(dx * dx + dy * dy)))
-        if i < n:
-            if d < good:
-                good = d
-        else:
-            adv = d
-    team = adv - good
-    for i in range(n):
-        rew[i] = team
-    rew[n] = -adv
-    ever = ever or adv < thr
-    return ever, np.float32(0.0) if ever else np.float32(1.0), np.float32(0.0), ever
+    for b in range(b0, b1):
+        if task == 0:  # simple_spread: eq. (1) shared, minus own contacts with other agents
+            dsum = np.float32(0.0)
+            cnt = 0
+            for m in range(n_a, n_e):
+                best = np.float32(np.inf)
+                for i in range(n_a):
+                    dx, dy = pos[b, m, 0] - pos[b, i, 0], pos[b, m, 1] - pos[b, i, 1]
+                    d = np.float32(math.sqrt(np.float32(dx * dx + dy * dy)))
+                    if d < best:
+                        best = d
+                dsum = np.float32(dsum + best)
+                if best < thr:
+                    cnt += 1
+            team = -dsum
+            for i in range(n_a):
+                c = 0
+                for j in range(n_a):
+                    if contact[b, i, j]:
+                        c += 1
+                rew[kk, b, i] = np.float32(team - pen * np.float32(c))
+            n_l = n_e - n_a
+            o_f[kk, b] = np.float32(cnt) / np.float32(n_l) if n_l > 0 else np.float32(np.nan)
+            o_f2[kk, b], o_b[kk, b] = dsum, False
+        elif task == 1:  # predator_prey: +-10 per good agent touching the adversary
+            c = 0
+            for i in range(n):
+                if contact[b, i, n]:
+                    c += 1
+            catches = np.float32(10.0) * np.float32(c)
+            for i in range(n):
+                rew[kk, b, i] = catches
+            rew[kk, b, n] = -catches
+            ever[b] = ever[b] or c > 0
+            o_f[kk, b] = np.float32(1.0) if ever[b] else np.float32(0.0)
+            o_f2[kk, b], o_b[kk, b] = np.float32(0.0), ever[b]
+        else:  # keep_away: target is entity n + 1
+            good = np.float32(np.inf)
+            adv = np.float32(0.0)
+            for i in range(n + 1):
+                dx, dy = pos[b, i, 0] - pos[b, n + 1, 0], pos[b, i, 1] - pos[b, n + 1, 1]
+                d = np.float32(math.sqrt(np.float32(dx * dx + dy * dy)))
+                if i < n:
+                    if d < good:
+                        good = d
+                else:
+                    adv = d
+            team = adv - good
+            for i in range(n):
+                rew[kk, b, i] = team
+            rew[kk, b, n] = -adv
+            ever[b] = ever[b] or adv < thr
+            o_f[kk, b] = np.float32(0.0) if ever[b] else np.float32(1.0)
+            o_f2[kk, b], o_b[kk, b] = np.float32(0.0), ever[b]
 
 
 # -- separate batched kernels (World / unfused numba path) ------------------------------------
 @njit(cache=True)
 def sense_kernel(agent_pos, view_dir, ent_pos, radius, palette, fov, width,
                  hit, scan, topo):
-    """agent_pos [B,A,2], view_dir [B,A], ent_pos [B,E,2], radius [E], palette [E,3]
-    -> hit [B,A,W] int64 (E = background), scan [B,A,W,3], topo [B,A,E] (outputs, in place)."""
-    n_b = view_dir.shape[0]
-    n_e = radius.shape[0]
+    """agent_pos [B,A,2], view_dir [B,A] float32, ent_pos [B,E,2], radius [E], palette [E,3]
+    -> hit [B,A,W] int64 (E = background), scan [B,A,W,3] (the palette's values, float32 or
+    uint8), topo [B,A,E] (outputs, in place)."""
+    n_b, n_a = view_dir.shape
     co = np.empty(width)
     so = np.empty(width)
     pixel_offsets(fov, width, co, so)
-    zbuf = np.empty(width)
-    for b in range(n_b):
-        _sense_env(agent_pos[b], view_dir[b], ent_pos[b], radius, fov, width, co, so, zbuf,
-                   hit[b], topo[b])
-        for i in range(hit.shape[1]):
-            for k in range(width):
-                m = hit[b, i, k]
-                for c in range(3):
-                    scan[b, i, k, c] = palette[m, c] if m < n_e else 0.0
+    cs = np.empty((n_b, n_a, 2), np.float32)
+    _view_cs(0, n_b, view_dir, cs)
+    _sense_range(0, n_b, agent_pos, cs, ent_pos, radius, fov, co, so, hit, topo.reshape(-1), 0,
+                 scan.reshape(-1), 0, palette)
 
 
 @njit(cache=True)
 def owc_kernel(agent_pos, view_dir, ent_pos, radius, can_comm, cos_half, max_range2, heard):
     """OWC links as camera.owc_links(mode="owc") without BER -> heard [B,A,A] bool in place."""
-    for b in range(view_dir.shape[0]):
-        _owc_env(agent_pos[b], view_dir[b], ent_pos[b], radius, can_comm, cos_half, max_range2,
-                 heard[b])
+    n_b, n_a = view_dir.shape
+    cs = np.empty((n_b, n_a, 2), np.float32)
+    _view_cs(0, n_b, view_dir, cs)
+    _owc_range(0, n_b, agent_pos, cs, ent_pos, radius, can_comm, cos_half, max_range2, heard)
 
 
 @njit(cache=True)
 def contact_kernel(pos, n_agents, radius, pair, push, iterations, half_size):
     """Jacobi overlap resolution of agents (pos [B,E,2] in place), as World.resolve_contacts."""
-    shift = np.empty((n_agents, 2))
-    for b in range(pos.shape[0]):
-        _contact_env(pos[b], n_agents, radius, pair, push, iterations, half_size, shift)
+    _contact_envs(np.arange(pos.shape[0]), pos, n_agents, radius, pair, push, iterations,
+                  half_size)
 
 
 @njit(cache=True)
 def overlap_kernel(pos, n_agents, radius, pair, contact):
     """contact [B,A,E] bool: agent i overlaps entity m (pair mask applied)."""
-    for b in range(pos.shape[0]):
-        _overlap_env(pos[b], n_agents, radius, pair, contact[b])
+    _overlap_range(0, pos.shape[0], pos, n_agents, radius, pair, contact)
 
 
 # -- fused kernels (fast.py) -------------------------------------------------------------------
@@ -347,28 +436,33 @@ def overlap_kernel(pos, n_agents, radius, pair, contact):
 #            kk of the per-step outputs (now, res)
 #     hist   the same five fields of the block holding the previous observation
 #     pk     the previous observation is slots pk..pk+T-1 of hist
-#     now    (pos [K,B,A,2], view_dir [K,B,A], self_topology [K,B,A,E]) of the new observation
+#     now    (pos [K,B,A,2], view_dir [K,B,A], self_topology [K,B,A,E]) of the new observation,
+#            flat 1-D views like outs
 #     res    (reward [K,B,A], done [K,B], info f [K,B], info f2 [K,B], info flag [K,B])
+#     scr    (cs [B,A,2] float32, lnk [B,A,A] bool): scratch the caller allocates
 #
 # The history is a ring buffer: a step writes one new slot, the older T-1 are the previous
 # steps' (copied only at kk = 0, the first step of a block), so a step writes a third of the
 # scan bytes that T fresh slots would. The flat buffers are indexed by hand: numba makes an
 # array view per slice, and views per agent and field cost more than the copies did.
 #
-# The ``*_par`` kernels split the envs into chunks of ``CHUNK`` over numba's threads (prange).
-# Envs are independent, so every number is the same on any thread count (tests).
+# The ``*_par`` kernels split the envs into chunks of ``CHUNK`` over numba's threads (prange);
+# the serial ones go through the envs in chunks of SERIAL_CHUNK, each stage over a chunk at a
+# time (its data stays in cache). Envs are independent, so every number is the same on any
+# thread count (tests).
 PI32 = np.float32(math.pi)
 TWO_PI32 = np.float32(2 * math.pi)
 CHUNK = 16  # envs per parallel task: enough that handing one to a thread costs little
+SERIAL_CHUNK = 64
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _q_mm(x):
     """observation.quantize_message for one coordinate (float64, round half to even)."""
     return np.float32(round(np.float64(x) * 1000.0) / 1000.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _q_angle(d):
     """observation.quantize_message for one view direction."""
     unit = math.pi / 32768.0
@@ -378,136 +472,163 @@ def _q_angle(d):
 
 
 @njit(cache=True)
-def _copy_state(b, st):
-    """State in -> out of env b, for the fields whose out is a new array (fast.py hands the
-    same array as in and out where the state is updated in place: nothing to copy)."""
+def _copy_range(b0, b1, st):
+    """State in -> out of envs b0..b1-1, for the fields whose out is a new array (fast.py
+    hands the same array as in and out where the state is updated in place)."""
     pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, cont_o, ever_i, ever_o = st
-    if pos_i.ctypes.data != pos_o.ctypes.data:
-        for e in range(pos_i.shape[1]):
-            pos_o[b, e, 0] = pos_i[b, e, 0]
-            pos_o[b, e, 1] = pos_i[b, e, 1]
-    if dir_i.ctypes.data != dir_o.ctypes.data:
-        for i in range(dir_i.shape[1]):
-            dir_o[b, i] = dir_i[b, i]
-    if cont_i.ctypes.data != cont_o.ctypes.data:
-        for i in range(cont_i.shape[1]):
-            for m in range(cont_i.shape[2]):
-                cont_o[b, i, m] = cont_i[b, i, m]
-    steps_o[b] = steps_i[b]
-    ever_o[b] = ever_i[b]
+    for b in range(b0, b1):
+        if pos_i.ctypes.data != pos_o.ctypes.data:
+            for e in range(pos_i.shape[1]):
+                pos_o[b, e, 0] = pos_i[b, e, 0]
+                pos_o[b, e, 1] = pos_i[b, e, 1]
+        if dir_i.ctypes.data != dir_o.ctypes.data:
+            for i in range(dir_i.shape[1]):
+                dir_o[b, i] = dir_i[b, i]
+        if cont_i.ctypes.data != cont_o.ctypes.data:
+            for i in range(cont_i.shape[1]):
+                for m in range(cont_i.shape[2]):
+                    cont_o[b, i, m] = cont_i[b, i, m]
+        steps_o[b] = steps_i[b]
+        ever_o[b] = ever_i[b]
 
 
 @njit(cache=True)
-def _slots(out, hist, b, run, mode, n_t, n_b, kk, pk):
-    """History slots of env b, time-major: slot s of env b is out[(s*B + b)*run:][:run] (run =
-    A * values a slot and agent), so one slot of every env is contiguous. The newest slot of
-    out (kk + T - 1) is written already.
-    mode 0 (push): at kk = 0 (a fresh block) slots 0..T-2 <- hist slots pk+1..pk+T-1; at
-    kk > 0 earlier steps wrote them. 1 (fill): slots kk..kk+T-2 <- the newest.
+def _slots_range(b0, b1, out, hist, run, modes, n_t, n_b, kk, pk):
+    """History slots of envs b0..b1-1, time-major: slot s of env b is out[(s*B + b)*run:]
+    [:run] (run = A * values a slot and agent), so one slot of every env is contiguous. The
+    newest slot of out (kk + T - 1) is written already. modes [B] per env:
+    0 (push): at kk = 0 (a fresh block) slots 0..T-2 <- hist slots pk+1..pk+T-1; at kk > 0
+    earlier steps wrote them. 1 (fill): slots kk..kk+T-2 <- the newest.
     2 (keep): slots kk..kk+T-1 <- hist slots pk..pk+T-1."""
     tl = n_t - 1
-    if mode == 0:
-        if kk > 0:
-            return
-        for t in range(tl):
-            o, h = (t * n_b + b) * run, ((pk + t + 1) * n_b + b) * run
-            for q in range(run):
-                out[o + q] = hist[h + q]
-    elif mode == 1:
-        src = ((kk + tl) * n_b + b) * run
-        for t in range(tl):
-            o = ((kk + t) * n_b + b) * run
-            for q in range(run):
-                out[o + q] = out[src + q]
-    else:
-        for t in range(n_t):
-            o, h = ((kk + t) * n_b + b) * run, ((pk + t) * n_b + b) * run
-            for q in range(run):
-                out[o + q] = hist[h + q]
+    urun = np.uint64(run)  # unsigned flat indices (see _sense_range): a copy is a memcpy
+    for b in range(b0, b1):
+        mode = modes[b]
+        if mode == 0:
+            if kk > 0:
+                continue
+            for t in range(tl):
+                o = np.uint64((t * n_b + b) * run)
+                h = np.uint64(((pk + t + 1) * n_b + b) * run)
+                for q in range(urun):
+                    out[o + q] = hist[h + q]
+        elif mode == 1:
+            src = np.uint64(((kk + tl) * n_b + b) * run)
+            for t in range(tl):
+                o = np.uint64(((kk + t) * n_b + b) * run)
+                for q in range(urun):
+                    out[o + q] = out[src + q]
+        else:
+            for t in range(n_t):
+                o = np.uint64(((kk + t) * n_b + b) * run)
+                h = np.uint64(((pk + t) * n_b + b) * run)
+                for q in range(urun):
+                    out[o + q] = hist[h + q]
 
 
 @njit(cache=True)
-def _observe_env(b, mode, pos, vdir, consts, params, draw, zbuf, lnk, q, hits, hist,
-                 pk, outs, now, kk):
-    """Camera, links, frame and history of env b (pos [E,2], vdir [A] its new state).
-    mode 0: push (drop the oldest slot of hist), 1: fill (T copies of the new frame),
-    2: keep (history slots copied unchanged from hist; only pos/dir/S are new).
-    Scratch: zbuf [W], lnk [A,A] bool, q [A,3] float32."""
-    radius, _, _, palette, _, can_comm = consts
-    co, so, ipar, fpar, f32par = params
+def _frame_range(b0, b1, pos, vdir, lnk, comm, can_comm, draw, p_ok, o_stopo, outs, now, kk,
+                 n_t):
+    """Links (comm "full" / "none", or the BER of "owc": lnk [B,A,A] holds the OWC links
+    then), then the frame of envs b0..b1-1 (pos [B,E,2], vdir [B,A]) in the newest slot:
+    heard, V (own row S_i, rows of agents heard S_j, zero rows else), comm_pos / comm_dir
+    (own row exact, others as their beacon carried them), and pos / view_dir now."""
     o_scans, o_topo, o_heard, o_cpos, o_cdir = outs
-    o_pos, o_dir, o_stopo = now
-    n_b, n_a = o_dir.shape[1], vdir.shape[0]
-    n_e, width = radius.shape[0], hits.shape[2]
-    comm, n_t = ipar[1], ipar[4]
-    hit, stopo = hits[b], o_stopo[kk, b]
-    _sense_env(pos, vdir, pos, radius, fpar[0], width, co, so, zbuf, hit, stopo)
-    if comm == 1:
-        _owc_env(pos, vdir, pos, radius, can_comm, fpar[1], fpar[2], lnk)
-        if draw.shape[0] > 0:
+    o_pos, o_dir = now[0], now[1]
+    n_b, n_a = vdir.shape
+    n_e = pos.shape[1]
+    zero = np.float32(0.0)
+    one, two, ua, ue = np.uint64(1), np.uint64(2), np.uint64(n_a), np.uint64(n_e)
+    qx, qy, qd = np.empty(n_a, np.float32), np.empty(n_a, np.float32), \
+        np.empty(n_a, np.float32)
+    for b in range(b0, b1):
+        if comm == 1:
+            if draw.shape[0] > 0:
+                for i in range(n_a):
+                    for j in range(n_a):
+                        if i != j:
+                            lnk[b, i, j] = lnk[b, i, j] and draw[b, i, j] < p_ok
+        else:
             for i in range(n_a):
                 for j in range(n_a):
-                    if i != j:
-                        lnk[i, j] = lnk[i, j] and draw[b, i, j] < f32par[1]
-    else:
+                    lnk[b, i, j] = i == j or (comm == 0 and can_comm[i] and can_comm[j])
+        for j in range(n_a):  # what j's beacon carries, for each j another agent hears
+            for i in range(n_a):
+                if i != j and lnk[b, i, j]:
+                    qx[j], qy[j] = _q_mm(pos[b, j, 0]), _q_mm(pos[b, j, 1])
+                    qd[j] = _q_angle(vdir[b, j])
+                    break
+        # flat indices unsigned (see _sense_range)
+        now0 = np.uint64((kk * n_b + b) * n_a)
+        env = np.uint64(((kk + n_t - 1) * n_b + b) * n_a)  # (newest slot, env)
         for i in range(n_a):
+            ui = np.uint64(i)
+            o_pos[(now0 + ui) * two], o_pos[(now0 + ui) * two + one] = pos[b, i, 0], pos[b, i, 1]
+            o_dir[now0 + ui] = vdir[b, i]
+            slot = env + ui  # (newest slot, env, agent)
             for j in range(n_a):
-                lnk[i, j] = i == j or (comm == 0 and can_comm[i] and can_comm[j])
-    for j in range(n_a):  # what j's beacon carries, for each j another agent hears
-        for i in range(n_a):
-            if i != j and lnk[i, j]:
-                q[j, 0], q[j, 1] = _q_mm(pos[j, 0]), _q_mm(pos[j, 1])
-                q[j, 2] = _q_angle(vdir[j])
-                break
-    sw, one, zero = width * 3, np.float32(1.0), np.float32(0.0)
-    for i in range(n_a):
-        o_pos[kk, b, i, 0], o_pos[kk, b, i, 1], o_dir[kk, b, i] = pos[i, 0], pos[i, 1], vdir[i]
-        slot = ((kk + n_t - 1) * n_b + b) * n_a + i  # (newest slot, env, agent)
-        for k in range(width):  # palette row E is the background
-            m = hit[i, k]
-            p = slot * sw + 3 * k
-            o_scans[p], o_scans[p + 1] = palette[m, 0], palette[m, 1]
-            o_scans[p + 2] = palette[m, 2]
-        for j in range(n_a):
-            h = one if lnk[i, j] else zero
-            o_heard[slot * n_a + j] = lnk[i, j]
-            for m in range(n_e):
-                o_topo[(slot * n_a + j) * n_e + m] = h * stopo[j, m]
-            pj = (slot * n_a + j) * 2
-            if i == j:  # own row exact, others as their beacon carried them
-                o_cpos[pj], o_cpos[pj + 1] = h * pos[j, 0], h * pos[j, 1]
-                o_cdir[slot * n_a + j] = h * vdir[j]
-            elif lnk[i, j]:  # (q[j] is set only for the j someone hears)
-                o_cpos[pj], o_cpos[pj + 1] = q[j, 0], q[j, 1]
-                o_cdir[slot * n_a + j] = q[j, 2]
-            else:
-                o_cpos[pj], o_cpos[pj + 1] = zero, zero
-                o_cdir[slot * n_a + j] = zero
-    h_scans, h_topo, h_heard, h_cpos, h_cdir = hist
-    _slots(o_scans, h_scans, b, n_a * sw, mode, n_t, n_b, kk, pk)
-    _slots(o_topo, h_topo, b, n_a * n_a * n_e, mode, n_t, n_b, kk, pk)
-    _slots(o_heard, h_heard, b, n_a * n_a, mode, n_t, n_b, kk, pk)
-    _slots(o_cpos, h_cpos, b, n_a * n_a * 2, mode, n_t, n_b, kk, pk)
-    _slots(o_cdir, h_cdir, b, n_a * n_a, mode, n_t, n_b, kk, pk)
+                sj = slot * ua + np.uint64(j)
+                h = lnk[b, i, j]
+                o_heard[sj] = h
+                pj, tj = sj * two, sj * ue
+                if h:
+                    sr = (now0 + np.uint64(j)) * ue
+                    for m in range(ue):
+                        o_topo[tj + m] = o_stopo[sr + m]
+                    if i == j:
+                        o_cpos[pj], o_cpos[pj + one] = pos[b, j, 0], pos[b, j, 1]
+                        o_cdir[sj] = vdir[b, j]
+                    else:  # (q[j] is set only for the j someone hears)
+                        o_cpos[pj], o_cpos[pj + one] = qx[j], qy[j]
+                        o_cdir[sj] = qd[j]
+                else:
+                    for m in range(ue):
+                        o_topo[tj + m] = zero
+                    o_cpos[pj], o_cpos[pj + one] = zero, zero
+                    o_cdir[sj] = zero
 
 
 @njit(cache=True)
-def _step_range(b0, b1, action, st, consts, params, hist, pk, fill_all, outs, now, res, kk,
-                hits, draw):
+def _observe_range(b0, b1, modes, pos, vdir, consts, params, draw, hits, hist, pk, outs, now,
+                   kk, scr):
+    """Camera, links, frame and history of envs b0..b1-1 (pos [B,E,2], vdir [B,A] their new
+    state, scr[0] = cs their cos / sin). modes [B]: 0 push (drop the oldest slot of hist),
+    1 fill (T copies of the new frame), 2 keep (history slots copied unchanged from hist;
+    only pos / dir / S are new)."""
+    radius, _, _, palette, _, can_comm = consts
+    co, so, ipar, fpar, f32par = params
+    cs, lnk = scr
+    n_b, n_a = vdir.shape
+    n_e, width = radius.shape[0], hits.shape[2]
+    comm, n_t = ipar[1], ipar[4]
+    sw = width * 3
+    _sense_range(b0, b1, pos, cs, pos, radius, fpar[0], co, so, hits, now[2],
+                 kk * n_b * n_a * n_e, outs[0], (kk + n_t - 1) * n_b * n_a * sw, palette)
+    if comm == 1:
+        _owc_range(b0, b1, pos, cs, pos, radius, can_comm, fpar[1], fpar[2], lnk)
+    _frame_range(b0, b1, pos, vdir, lnk, comm, can_comm, draw, f32par[1], now[2], outs, now,
+                 kk, n_t)
+    aa = n_a * n_a
+    _slots_range(b0, b1, outs[0], hist[0], n_a * sw, modes, n_t, n_b, kk, pk)
+    _slots_range(b0, b1, outs[1], hist[1], aa * n_e, modes, n_t, n_b, kk, pk)
+    _slots_range(b0, b1, outs[2], hist[2], aa, modes, n_t, n_b, kk, pk)
+    _slots_range(b0, b1, outs[3], hist[3], aa * 2, modes, n_t, n_b, kk, pk)
+    _slots_range(b0, b1, outs[4], hist[4], aa, modes, n_t, n_b, kk, pk)
+
+
+@njit(cache=True)
+def _step_range(b0, b1, action, st, consts, params, hist, pk, modes, outs, now, res, kk,
+                hits, draw, scr):
     """BatchedEnv.step of envs b0..b1-1: action [B,A,2] (theta rad, s m)."""
     _, pos_o, _, dir_o, steps_i, steps_o, _, cont_o, _, ever_o = st
     radius, pair, push, _, max_dist, _ = consts
     ipar, fpar, f32par = params[2], params[3], params[4]
     o_rew, o_done, o_f, o_f2, o_b = res
-    n_a, width = dir_o.shape[1], hits.shape[2]
+    cs = scr[0]
+    n_a = dir_o.shape[1]
     task, iters, max_steps = ipar[0], ipar[2], ipar[3]
-    zbuf = np.empty(width)
-    shift, lnk = np.empty((n_a, 2)), np.empty((n_a, n_a), np.bool_)
-    q = np.empty((n_a, 3), np.float32)
-    mode = 1 if fill_all else 0
+    _copy_range(b0, b1, st)
     for b in range(b0, b1):
-        _copy_state(b, st)
-        pos = pos_o[b]
         for i in range(n_a):  # turn to theta (wrapped into [-pi, pi)), then move s
             r = np.fmod(action[b, i, 0] + PI32, TWO_PI32)
             if r < 0:
@@ -519,35 +640,51 @@ def _step_range(b0, b1, action, st, consts, params, hist, pk, fill_all, outs, no
             if s > max_dist[i]:
                 s = max_dist[i]
             dir_o[b, i] = theta
-            pos[i, 0] = pos[i, 0] + np.float32(np.float32(math.cos(theta)) * s)
-            pos[i, 1] = pos[i, 1] + np.float32(np.float32(math.sin(theta)) * s)
-        _overlap_env(pos, n_a, radius, pair, cont_o[b])
-        _contact_env(pos, n_a, radius, pair, push, iters, fpar[3], shift)
+            cs[b, i, 0], cs[b, i, 1] = math.cos(theta), math.sin(theta)  # float32
+            pos_o[b, i, 0] = pos_o[b, i, 0] + np.float32(cs[b, i, 0] * s)
+            pos_o[b, i, 1] = pos_o[b, i, 1] + np.float32(cs[b, i, 1] * s)
         steps_o[b] = steps_i[b] + 1
-        ever, f, f2, flag = _reward_env(task, pos, cont_o[b], n_a, f32par[0], f32par[2],
-                                        ever_o[b], o_rew[kk, b])
-        ever_o[b], o_f[kk, b], o_f2[kk, b], o_b[kk, b] = ever, f, f2, flag
         o_done[kk, b] = steps_o[b] >= max_steps
-        _observe_env(b, mode, pos, dir_o[b], consts, params, draw, zbuf, lnk, q, hits,
-                     hist, pk, outs, now, kk)
+    _overlap_range(b0, b1, pos_o, n_a, radius, pair, cont_o)
+    _contact_envs(np.arange(b0, b1), pos_o, n_a, radius, pair, push, iters, fpar[3])
+    _reward_range(b0, b1, task, pos_o, cont_o, n_a, f32par[0], f32par[2], ever_o, kk, o_rew,
+                  o_f, o_f2, o_b)
+    _observe_range(b0, b1, modes, pos_o, dir_o, consts, params, draw, hits, hist, pk, outs,
+                   now, kk, scr)
+
+
+@njit(cache=True)
+def _scratch(n_b, n_a):
+    """(cs [B,A,2] float32, lnk [B,A,A] bool): the fused kernels' per-env scratch."""
+    return np.empty((n_b, n_a, 2), np.float32), np.empty((n_b, n_a, n_a), np.bool_)
+
+
+@njit(cache=True)
+def _step_modes(n_b, fill_all):
+    """modes [B] of a step: 1 (fill) where there is no previous observation, else 0 (push)."""
+    return np.full(n_b, 1 if fill_all else 0, np.int64)
 
 
 @njit(cache=True)
 def step_kernel(action, st, consts, params, hist, pk, fill_all, outs, now, res, kk,
                 hits, draw):
     """One step of every env on the calling thread (see _step_range)."""
-    _step_range(0, action.shape[0], action, st, consts, params, hist, pk, fill_all, outs,
-                now, res, kk, hits, draw)
+    n_b, n_a = action.shape[0], action.shape[1]
+    scr, modes = _scratch(n_b, n_a), _step_modes(n_b, fill_all)
+    for c in range((n_b + SERIAL_CHUNK - 1) // SERIAL_CHUNK):
+        _step_range(c * SERIAL_CHUNK, min(n_b, (c + 1) * SERIAL_CHUNK), action, st, consts,
+                    params, hist, pk, modes, outs, now, res, kk, hits, draw, scr)
 
 
 @njit(cache=True, parallel=True)
 def step_kernel_par(action, st, consts, params, hist, pk, fill_all, outs, now, res,
                     kk, hits, draw):
     """step_kernel with the envs split over numba's threads."""
-    n_b = action.shape[0]
+    n_b, n_a = action.shape[0], action.shape[1]
+    scr, modes = _scratch(n_b, n_a), _step_modes(n_b, fill_all)
     for c in prange((n_b + CHUNK - 1) // CHUNK):
         _step_range(c * CHUNK, min(n_b, (c + 1) * CHUNK), action, st, consts, params, hist,
-                    pk, fill_all, outs, now, res, kk, hits, draw)
+                    pk, modes, outs, now, res, kk, hits, draw, scr)
 
 
 @njit(cache=True)
@@ -560,8 +697,7 @@ def _reset_place(place, idx, u, lo, scale, st, consts, params):
     ipar, fpar = params[2], params[3]
     n_b, n_a = dir_o.shape
     n_e = pos_o.shape[1]
-    for b in range(n_b):
-        _copy_state(b, st)
+    _copy_range(0, n_b, st)
     if not place:
         return
     n = idx.shape[0]
@@ -578,27 +714,35 @@ def _reset_place(place, idx, u, lo, scale, st, consts, params):
     for r in range(n):
         for i in range(n_a):
             dir_o[idx[r], i] = lo[n_e] + scale[n_e] * u[off + r * n_a + i]
-    shift = np.empty((n_a, 2))
-    for r in range(n):  # only the envs placed anew: the others must not move
-        _contact_env(pos_o[idx[r]], n_a, radius, pair, push, ipar[2], fpar[3], shift)
+    # only the envs placed anew: the others must not move
+    _contact_envs(idx, pos_o, n_a, radius, pair, push, ipar[2], fpar[3])
 
 
 @njit(cache=True)
-def _reset_range(b0, b1, st, consts, params, mask, fill_all, hist, pk, outs, now, kk,
-                 hits, draw):
+def _reset_range(b0, b1, st, consts, params, modes, mask, hist, pk, outs, now, kk, hits,
+                 draw, scr):
     """Observation of envs b0..b1-1 after a reset of the envs in mask [B] bool."""
     pos_o, dir_o, steps_o, cont_o, ever_o = st[1], st[3], st[5], st[7], st[9]
-    n_a, width = dir_o.shape[1], hits.shape[2]
-    zbuf = np.empty(width)
-    lnk, q = np.empty((n_a, n_a), np.bool_), np.empty((n_a, 3), np.float32)
     for b in range(b0, b1):
         if mask[b]:
             steps_o[b] = 0
             ever_o[b] = False
-            cont_o[b] = False
-        mode = 1 if (fill_all or mask[b]) else 2
-        _observe_env(b, mode, pos_o[b], dir_o[b], consts, params, draw, zbuf, lnk, q,
-                     hits, hist, pk, outs, now, kk)
+            for i in range(cont_o.shape[1]):
+                for m in range(cont_o.shape[2]):
+                    cont_o[b, i, m] = False
+    _view_cs(b0, b1, dir_o, scr[0])
+    _observe_range(b0, b1, modes, pos_o, dir_o, consts, params, draw, hits, hist, pk, outs,
+                   now, kk, scr)
+
+
+@njit(cache=True)
+def _reset_modes(mask, fill_all):
+    """modes [B] of a reset: 1 (fill) for the envs reset (or all, with no previous
+    observation), else 2 (keep)."""
+    modes = np.empty(mask.shape[0], np.int64)
+    for b in range(mask.shape[0]):
+        modes[b] = 1 if (fill_all or mask[b]) else 2
+    return modes
 
 
 @njit(cache=True)
@@ -606,8 +750,11 @@ def reset_kernel(place, idx, u, lo, scale, st, consts, params, mask, fill_all, h
                  outs, now, kk, hits, draw):
     """Reset of the envs in mask (BatchedEnv.reset / _after_reset on the numba path)."""
     _reset_place(place, idx, u, lo, scale, st, consts, params)
-    _reset_range(0, mask.shape[0], st, consts, params, mask, fill_all, hist, pk, outs, now,
-                 kk, hits, draw)
+    n_b = mask.shape[0]
+    scr, modes = _scratch(n_b, st[3].shape[1]), _reset_modes(mask, fill_all)
+    for c in range((n_b + SERIAL_CHUNK - 1) // SERIAL_CHUNK):
+        _reset_range(c * SERIAL_CHUNK, min(n_b, (c + 1) * SERIAL_CHUNK), st, consts, params,
+                     modes, mask, hist, pk, outs, now, kk, hits, draw, scr)
 
 
 @njit(cache=True, parallel=True)
@@ -616,6 +763,7 @@ def reset_kernel_par(place, idx, u, lo, scale, st, consts, params, mask, fill_al
     """reset_kernel with the observations split over numba's threads."""
     _reset_place(place, idx, u, lo, scale, st, consts, params)
     n_b = mask.shape[0]
+    scr, modes = _scratch(n_b, st[3].shape[1]), _reset_modes(mask, fill_all)
     for c in prange((n_b + CHUNK - 1) // CHUNK):
-        _reset_range(c * CHUNK, min(n_b, (c + 1) * CHUNK), st, consts, params, mask, fill_all,
-                     hist, pk, outs, now, kk, hits, draw)
+        _reset_range(c * CHUNK, min(n_b, (c + 1) * CHUNK), st, consts, params, modes, mask,
+                     hist, pk, outs, now, kk, hits, draw, scr)

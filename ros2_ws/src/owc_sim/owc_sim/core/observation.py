@@ -35,7 +35,12 @@ def quantize_message(pos: torch.Tensor, view_dir: torch.Tensor
 
 @dataclass
 class Observation:
-    scans: torch.Tensor          # [B, A, T, W, 3] RGB in [0, 1]
+    """What each agent has, T steps (fields below; docs/ARCHITECTURE.md). ``scans`` is float32
+    RGB in [0, 1] by default; with EnvConfig.scan_dtype = "uint8" it is uint8 0..255, the
+    same colours exactly (every palette value is k/255: uint8 / 255 in float32 gives the float
+    scan bit for bit). A consumer that needs floats converts where it uses them
+    (owc_policy.learning.features.scan_input)."""
+    scans: torch.Tensor          # [B, A, T, W, 3] RGB: float32 in [0, 1], or uint8 0..255
     pos: torch.Tensor            # [B, A, 2] m, own position
     view_dir: torch.Tensor       # [B, A] rad, own view direction
     self_topology: torch.Tensor  # [B, A, M] S_i now
@@ -105,7 +110,8 @@ class History:
 class ObservationBuilder:
     """The observation of one robot from what it has itself (policy node side, batch 1).
 
-    Each step call ``update(scan [W,3], pos [2], view_dir, messages)``, messages being
+    Each step call ``update(scan [W,3], pos [2], view_dir, messages)`` (scan float in [0, 1]
+    or uint8 0..255; the observation holds it as float32 in [0, 1]), messages being
     (sender_index, pos [2], view_dir, S_j [M]) of frames received. S_i comes from the scan via
     ``topology_from_scan``. Returns an Observation with B = 1 and A-axis = this robot only:
     scans [1,1,T,W,3], topology [1,1,T,A,M], ... The first update after ``reset()`` fills
@@ -124,7 +130,9 @@ class ObservationBuilder:
     def update(self, scan, pos, view_dir: float,
                messages: Iterable[Tuple[int, object, float, object]] = ()) -> Observation:
         a, m = self.n_agents, self.palette.shape[0]
-        scan_t = torch.as_tensor(scan, dtype=torch.float32)
+        scan_t = torch.as_tensor(scan)
+        scan_t = scan_t.float() / 255.0 if scan_t.dtype == torch.uint8 else \
+            scan_t.to(torch.float32)
         pos_t = torch.as_tensor(pos, dtype=torch.float32).reshape(2)
         dir_t = torch.as_tensor(view_dir, dtype=torch.float32).reshape(())
         s_i = topology_from_scan(scan_t, self.palette)  # [M]

@@ -40,8 +40,10 @@ class OwcParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         a, m, t, w = self.env.n_agents, self.env.n_entities, self.cfg.history, self.cfg.scan_width
         box = lambda shape, lo=-np.inf, hi=np.inf: spaces.Box(lo, hi, shape, np.float32)  # noqa
+        scans = box((t, w, 3), 0.0, 1.0) if self.cfg.scan_dtype == "float32" else \
+            spaces.Box(0, 255, (t, w, 3), np.uint8)
         self._obs_space = spaces.Dict({
-            "scans": box((t, w, 3), 0.0, 1.0), "pos": box((2,)),
+            "scans": scans, "pos": box((2,)),
             "view_dir": box((), -math.pi, math.pi), "self_topology": box((m,), 0.0, 1.0),
             "topology": box((t, a, m), 0.0, 1.0), "heard": box((t, a), 0.0, 1.0),
             "comm_pos": box((t, a, 2)), "comm_dir": box((t, a), -math.pi, math.pi)})
@@ -57,8 +59,9 @@ class OwcParallelEnv(ParallelEnv):
         return self._act_spaces[agent]
 
     def _split(self, obs) -> Dict[str, dict]:
-        fields = {k: v[0].to(torch.float32).numpy() for k, v in obs.to_dict().items()}
-        return {name: {k: np.array(v[i], dtype=np.float32) for k, v in fields.items()}
+        fields = {k: (v[0] if v.dtype == torch.uint8 else v[0].to(torch.float32)).numpy()
+                  for k, v in obs.to_dict().items()}  # uint8 scans stay uint8 (scan_dtype)
+        return {name: {k: np.array(v[i]) for k, v in fields.items()}
                 for i, name in enumerate(self.possible_agents)}
 
     def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
