@@ -15,10 +15,13 @@ Last stdout line: one JSON object.
 """
 from __future__ import annotations
 
+import errno
 import json
 import math
+import os
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Optional
 
 import torch
@@ -133,14 +136,24 @@ class EvalArgs:
             raise ValueError(f"--comm={self.comm!r}: must be one of {', '.join(COMMS)}")
 
 
+def check_writable(path: str) -> None:
+    """OSError (naming ``path``) unless ``path`` can be written; creates nothing."""
+    p = Path(path)
+    target = p if p.exists() else p.parent
+    if not target.is_dir() and not p.exists():
+        raise FileNotFoundError(errno.ENOENT, "its directory does not exist", str(p))
+    if not os.access(target, os.W_OK):
+        raise PermissionError(errno.EACCES, "not writable", str(target))
+
+
 def main(argv=None) -> dict:
     from .cli import parse, user_errors
     args = parse(EvalArgs, argv, "Evaluate an owc checkpoint")
     torch.set_num_threads(1)
     with user_errors("evaluate", CheckpointError):
         cfg, _, policy, _ = load(args.checkpoint)
-        if args.out:  # refuse an unwritable --out before the (long) evaluation, not after
-            open(args.out, "a").close()
+        if args.out:  # refuse an unwritable --out before the (long) evaluation, not after;
+            check_writable(args.out)  # nothing is created: a file here means "done" to a grid
         res = evaluate(policy, cfg, args.episodes, args.batch_size, args.seed, args.comm,
                        args.progress)
         res["checkpoint"] = args.checkpoint
