@@ -97,3 +97,11 @@ def test_fuzz_decode_only_value_error(data):
     except ValueError:
         return
     assert d.encode() == data
+
+
+def test_huge_finite_position_is_a_value_error():  # found by hypothesis: 1.8e305 m overflowed
+    for field in ("x", "y"):
+        args = dict(sender_id=1, seq=1, x=0.0, y=0.0, view_dir=0.0, topology=[1])
+        args[field] = 1.797693134862316e+305
+        with pytest.raises(ValueError, match=field):
+            encode_beacon(**args)

@@ -78,8 +78,9 @@ def _real(value: float, name: str, allowed: str) -> float:
 
 def _mm(value: float, name: str) -> int:
     value = _real(value, name, "m, within +-32.767")
-    mm = round(value * 1000.0)
-    if not -32768 <= mm <= 32767:
+    scaled = value * 1000.0  # a huge finite value overflows to inf here: refuse it, not round
+    mm = round(scaled) if -32768.5 <= scaled < 32767.5 else None
+    if mm is None or not -32768 <= mm <= 32767:
         raise ValueError(f"{name} = {value} m is outside the int16 mm range (+-32.767 m)")
     return mm
 
