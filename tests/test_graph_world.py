@@ -122,3 +122,42 @@ def test_a_node_started_with_a_fov_the_checkpoint_disagrees_with_exits_2(
     lines = [ln for ln in out.splitlines() if "bad parameter" in ln]
     assert len(lines) == 1, out
     assert "'fov_deg' = 90.0" in lines[0] and "fov_deg = 100.0" in lines[0], out
+
+
+SRC = Path(__file__).resolve().parents[1] / "ros2_ws" / "src"
+
+
+def _declarations(name: str):
+    """(file, line) of every class-level annotated assignment of ``name`` under ros2_ws/src."""
+    import ast
+    out = []
+    for f in sorted(SRC.glob("*/*/**/*.py")):
+        if "/build/" in str(f) or "/install/" in str(f):
+            continue
+        for node in ast.walk(ast.parse(f.read_text(), str(f))):
+            if isinstance(node, ast.ClassDef):
+                out += [(f.relative_to(SRC), st.lineno) for st in node.body
+                        if isinstance(st, ast.AnnAssign) and isinstance(st.target, ast.Name)
+                        and st.target.id == name]
+    return out
+
+
+def test_the_worlds_fov_is_declared_once():
+    """`grep fov_deg` finds one declaration: owc_common.world's; EnvConfig, TrainConfig,
+    SimParams and LineScanParams inherit it."""
+    found = _declarations("fov_deg")
+    assert [str(f) for f, _ in found] == ["owc_common/owc_common/world.py"], found
+
+
+def test_every_world_config_inherits_the_one_declaration():
+    from owc_common.world import CameraFov, World
+    from owc_policy.learning.config import TrainConfig
+    from owc_sim.core import EnvConfig
+    for cls in (EnvConfig, TrainConfig, SimParams):
+        assert issubclass(cls, World), cls
+        own = cls.__dict__.get("__annotations__", {})
+        assert not set(own) & set(WORLD_FIELDS), (cls, set(own) & set(WORLD_FIELDS))
+    assert issubclass(LineScanParams, CameraFov)
+    assert "fov_deg" not in LineScanParams.__dict__.get("__annotations__", {})
+    from owc_policy.learning.cli import field_docs
+    assert "FOV" in field_docs(TrainConfig)["fov_deg"]  # --help reads the inherited doc

@@ -2,6 +2,7 @@
 time-limit truncation bootstraps, no contact penalty for a standing agent, an s that can take
 any value with a gradient at the ends, the asymmetric state critic, theta' from the greedy
 search, delayed actor updates."""
+import json
 import math
 from types import SimpleNamespace
 
@@ -251,7 +252,7 @@ def test_n_step_returns_stop_at_the_episode_end():
 def test_g_label_is_the_agents_own_contribution():
     """Agent 0 steps onto a landmark while agent 1 walks away from another: the team reward
     falls, but agent 0's difference label is positive and agent 1's negative."""
-    cfg, env, pol, learner = _learner(num_envs=1)
+    cfg, env, pol, learner = _learner(num_envs=1, g_label="difference")
     lms = torch.tensor([[0.5, 0.0], [-0.5, 0.0], [0.0, -0.6]])
     env.reset()
     env.reset_world_at(0, agent_pos=[[0.3, 0.0], [-0.5, 0.0], [0.0, -0.6]],
@@ -436,3 +437,69 @@ def test_device_option_is_checked_and_the_cpu_path_copies_nothing(capsys):
     moved = obs_to(obs, torch.device("meta"))     # another device: every tensor, a new object
     assert moved is not obs and moved.pos.device.type == "meta" and moved.note == "x"
     assert obs.pos.device.type == "cpu"
+
+
+def test_matching_label_gives_the_agent_nobody_needs_a_direction():
+    """Agent 0 is the nearest agent to two landmarks, so under eq. 1 agent 1 walking to L1
+    changes nothing (difference label 0); the matching label says it is going the right way,
+    and that agent 2 looking off the landmark it stands on is not, whatever step it took."""
+    cfg, env, pol, learner = _learner(num_envs=1, g_label="matching")
+    lms = torch.tensor([[0.5, 0.0], [-0.5, 0.0], [0.0, -0.6]])
+    to_l1 = math.atan2(-0.5, -0.8)
+    env.reset()
+    env.reset_world_at(0, agent_pos=[[0.3, 0.0], [0.3, 0.5], [0.0, -0.6]],
+                       agent_dir=[0.0, to_l1, 0.0], landmark_pos=lms)
+    obs, state = env.reset_world_at(0), env.state()
+    act = torch.tensor([[[0.0, 0.0], [to_l1, 0.05], [0.0, 0.0]]])
+    _, fin = pol.act(obs, deterministic=True, return_info=True)
+    nobs, r, done, _ = env.step(act)
+    learner.record(obs, fin, r, torch.full_like(r, float("nan")), done, state)
+    learner.record(nobs, fin, torch.zeros_like(r), r, done, env.state(), final=True)
+    buf, row = learner.buffer, torch.zeros(1, dtype=torch.long)
+    args = (buf, row, row, row + 1, buf.get("reward", row, row),
+            buf.get("prev_reward", row, row))
+    gain, known = learner.fg.reward_gain(*args)
+    assert known.all()
+    probe = cfg.g_probe
+    assert gain[0, 0] == pytest.approx(probe, abs=1e-4)   # faces its landmark, s = 0
+    assert gain[0, 1] == pytest.approx(probe, abs=1e-4)   # heads for L1, nobody else's
+    assert gain[0, 2] == pytest.approx(-probe, abs=1e-4)  # looks off the landmark it is on
+    learner.cfg.g_label = "difference"
+    gain_d, _ = learner.fg.reward_gain(*args)
+    assert gain_d[0, 1] == pytest.approx(0.0, abs=1e-6)   # eq. 1: agent 0 is nearer to L1
+
+
+def test_matching_cost_is_the_best_assignment():
+    from owc_policy.learning.learners import matching_cost
+    agents = torch.tensor([[0.0, 0.0], [1.0, 0.0]])
+    lms = torch.tensor([[0.9, 0.0], [0.1, 0.0]])    # the crossed assignment is the best
+    assert float(matching_cost(agents, lms)) == pytest.approx(0.2, abs=1e-6)
+    batch = torch.stack([agents, agents.flip(0)])   # [2, A, 2]: any leading shape
+    assert matching_cost(batch, lms).shape == (2,)
+    with pytest.raises(ValueError, match="as many landmarks as agents"):
+        matching_cost(agents, lms[:1])
+
+
+def test_g_scan_bearings_give_g_each_entitys_bearing_and_width():
+    from owc_policy.learning.features import scan_bearings
+    palette = torch.tensor([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    scans = torch.zeros(1, 1, 1, 10, 3)             # [B, A, T, W, 3]
+    scans[..., :4, 0] = 1.0                          # entity 0 on the 4 left-most pixels
+    out = scan_bearings(scans, palette, math.radians(100), with_width=True).reshape(2, 4)
+    assert out[0, 0] == 1.0 and out[0, 3] == pytest.approx(0.4)
+    assert math.degrees(math.atan2(out[0, 2], out[0, 1])) == pytest.approx(30.0, abs=1e-4)
+    assert out[1].abs().sum() == 0.0                 # entity 1 unseen: all zero
+    cfg, env, pol, _ = _learner(g_scan_bearings=True)
+    base = Policy(TrainConfig(**SMALL, g_scan_bearings=False), EnvSpec.from_env(env))
+    extra = EnvSpec.from_env(env).g_bearing_dim
+    assert pol.teams[0].g.mlp.layers[0].in_features == \
+        base.teams[0].g.mlp.layers[0].in_features + extra
+    act = pol.act(env.reset(), deterministic=True)  # the search runs on the wider input
+    assert act.shape == (cfg.num_envs, env.n_agents, 2) and torch.isfinite(act).all()
+
+
+def test_a_checkpoint_written_before_g_scan_bearings_loads_as_it_was_trained():
+    old = json.loads(TrainConfig(**SMALL).to_json())
+    del old["g_scan_bearings"]                      # a config.json of an older run
+    assert TrainConfig.from_dict(old).g_scan_bearings is False
+    assert TrainConfig().g_scan_bearings is True     # today's default

@@ -1,5 +1,10 @@
 """The world a graph runs in, from one truth: the policy checkpoint it runs (issue 11).
 
+``CameraFov`` and ``World`` declare the world's fields once: the simulator's EnvConfig, the
+training's TrainConfig, the sim node's SimParams and the line-scan node's LineScanParams
+inherit them (so a field, its default and its meaning are written here only, and the JSON of
+a checkpoint keeps them as flat keys under these names).
+
 A policy only works in the world it was trained in: the camera's FOV and scan width, the
 number of agents, the task and the observation history shape what it reads. A node that is
 given ``checkpoint`` takes these from it (``with_world``), and refuses at start, naming both
@@ -22,14 +27,49 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Dict, Iterable, Mapping
 
 from .errors import ParamError
 
+TASKS = ("simple_spread", "predator_prey", "keep_away")
+COMM_MODES = ("full", "owc", "none")
+
+
+@dataclass
+class CameraFov:
+    fov_deg: float = 100.0
+    """Camera FOV in degrees, (0, 360]; also the OWC receiver's unless the simulator's
+    ``rx_fov_deg`` is set. *paper*: ~100 deg."""
+
+
+@dataclass
+class World(CameraFov):
+    task: str = "simple_spread"
+    """MPE-like task: one of TASKS."""
+    n_agents: int = 3
+    """N good agents (the adversarial tasks add one adversary)."""
+    comm: str = "owc"
+    """What the channel delivers: full | owc | none (the observation has the same shape)."""
+    scan_width: int = 64
+    """W, pixels of the 1D RGB line scan."""
+    max_steps: int = 20
+    """Episode length in steps; *paper*: 20."""
+    history: int = 3
+    """T, stacked past steps in the observation; *paper*: 3."""
+
+
 MUST_AGREE = ("task", "n_agents", "fov_deg", "scan_width", "history")
 DEFAULTS_ONLY = ("max_steps", "comm")
-WORLD_FIELDS = MUST_AGREE + DEFAULTS_ONLY
+WORLD_FIELDS = tuple(f.name for f in fields(World))
+if sorted(WORLD_FIELDS) != sorted(MUST_AGREE + DEFAULTS_ONLY):  # pragma: no cover
+    raise AssertionError("world.py: every World field is either MUST_AGREE or DEFAULTS_ONLY")
+
+
+def world_values(obj: Any) -> Dict[str, Any]:
+    """{field: value} of World's fields on ``obj`` (an EnvConfig, TrainConfig, SimParams)."""
+    return {name: getattr(obj, name) for name in WORLD_FIELDS}
 CHECKPOINT_FILE = "checkpoint.pt"   # owc_policy.learning.checkpoint.FILE
 
 

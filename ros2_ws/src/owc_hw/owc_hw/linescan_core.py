@@ -10,15 +10,16 @@ import numpy as np
 
 from owc_common.image_codec import image_array, row_to_scan
 from owc_common.node_params import ParamError, check_range
+from owc_common.world import CameraFov
 
 Sim2Real = Callable[[np.ndarray], np.ndarray]  # scan [W, 3] real -> [W, 3] sim-like
 
 
 @dataclass
-class LineScanParams:
+class LineScanParams(CameraFov):
+    # fov_deg (owc_common.world.CameraFov): written into LineScan.fov
     robot_id: int = -1            # -1: K of the namespace /robotK
     row: int = -1                 # image row that holds the scan; -1 = the middle row
-    fov_deg: float = 100.0        # camera FOV written into LineScan.fov
     sim2real_model: str = ""      # Sim2Real model file; "" = none (sim twin)
     checkpoint: str = ""          # the policy's checkpoint: fov_deg from its world (it must
                                   # agree when set too); "" = fov_deg as given

@@ -20,6 +20,8 @@ from typing import Dict, Optional
 
 import numpy as np
 
+from owc_common.world import World, world_values
+
 RUN_FORMAT, PAIRS_FORMAT, VERSION = "owc-run", "owc-sim2real-pairs", 1
 
 
@@ -138,7 +140,7 @@ def distort(sim: np.ndarray, seed: int = 0, noise: float = 0.01) -> np.ndarray:
 
 def synthetic_run(path, n: int, config: Optional[dict] = None, seed: int = 0) -> None:
     """A recorded run whose "real" rows are distort(sim): random placements of the world."""
-    config = config or dict(task="simple_spread", n_agents=3, scan_width=64, fov_deg=100.0)
+    config = config or world_values(World())
     env = sim_world(config, n)
     env.generator.manual_seed(seed)
     obs = env.reset()

@@ -9,18 +9,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from owc_common.node_params import ParamError, check_choice, check_range
+from owc_common.world import World, world_values
 
 
 @dataclass
-class SimParams:
-    task: str = "simple_spread"
-    n_agents: int = 3                  # good agents (the task adds its adversary)
-    comm: str = "owc"                  # full | owc | none: what the optical channel delivers
-    fov_deg: float = 100.0
+class SimParams(World):
+    # task, n_agents, comm, fov_deg, scan_width, max_steps, history: owc_common.world.World
     rx_fov_deg: float = 0.0            # OWC receiver FOV, deg; 0 = camera FOV
-    scan_width: int = 64
-    max_steps: int = 20
-    history: int = 3
     mode: str = "lockstep"             # lockstep | realtime
     rate_hz: float = 10.0              # realtime step rate; lockstep: sim time per tick 1/rate
     seed: int = 12345                  # placements: block k of episodes uses seed + k
@@ -55,7 +50,4 @@ class SimParams:
                                  f"write there ({e.strerror}); allowed a writable file path "
                                  "or '' (none)") from None
         from .core import EnvConfig  # torch: only when the params are built
-        self.env = EnvConfig(task=self.task, n_agents=self.n_agents, comm=self.comm,
-                             fov_deg=self.fov_deg, scan_width=self.scan_width,
-                             max_steps=self.max_steps, history=self.history,
-                             rx_fov_deg=self.rx_fov_deg or None)
+        self.env = EnvConfig(**world_values(self), rx_fov_deg=self.rx_fov_deg or None)

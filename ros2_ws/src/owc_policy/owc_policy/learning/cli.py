@@ -13,7 +13,16 @@ from typing import Dict, Iterator, Optional
 
 
 def field_docs(cls) -> Dict[str, str]:
-    """Docstrings written under each field (string statements after an annotated assignment)."""
+    """Docstrings written under each field (string statements after an annotated assignment),
+    inherited fields' from the base class that declares them (TrainConfig's world fields are
+    owc_common.world.World's)."""
+    out: Dict[str, str] = {}
+    for klass in reversed(cls.__mro__[:-1]):  # bases first, object left out
+        out.update(_own_field_docs(klass))
+    return out
+
+
+def _own_field_docs(cls) -> Dict[str, str]:
     try:
         src = textwrap.dedent(inspect.getsource(cls))
     except (OSError, TypeError):  # pragma: no cover

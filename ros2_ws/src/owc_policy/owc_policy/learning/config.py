@@ -17,26 +17,25 @@ import re
 from dataclasses import asdict, dataclass
 from typing import Optional
 
+from owc_common.world import COMM_MODES as COMMS
+from owc_common.world import TASKS, World
 from owc_sim.core.config import strict_from_dict
 
 ALGOS = ("maddpg", "ddpg", "rmaddpg", "marl_trans")
 METHODS = ("vc", "base")
-COMMS = ("full", "owc", "none")
-TASKS = ("simple_spread", "predator_prey", "keep_away")
 CRITIC_INPUTS = ("state", "features")
-G_LABELS = ("difference", "team")
+G_LABELS = ("difference", "team", "matching")
 
 
 @dataclass
-class TrainConfig:
+class TrainConfig(World):
+    # ---- the world: task, n_agents, comm, fov_deg, scan_width, max_steps, history ------
+    # are owc_common.world.World's fields (the simulator's EnvConfig has the same ones), so
+    # the checkpoint's config carries the world it was trained in.
     # ---- experiment -------------------------------------------------------------------
-    task: str = "simple_spread"
-    """MPE-like task of ``owc_sim.core``: simple_spread | predator_prey | keep_away."""
     algo: str = "maddpg"
     """maddpg (centralised critic) | ddpg (decentralised critic) | rmaddpg (LSTM after the conv
     encoder) | marl_trans (PPO with attention over received messages)."""
-    comm: str = "owc"
-    """full | owc | none: what the env delivers (the network inputs have the same shape)."""
     method: str = "vc"
     """Good team: vc (theta by the f/g 36-angle search, actor outputs s only) | base (actor
     outputs theta and s)."""
@@ -51,16 +50,6 @@ class TrainConfig:
     name: Optional[str] = None
     """Run name; logs go to runs/<name>/ (default task_algo_comm_method_s<seed>)."""
     # ---- environment ------------------------------------------------------------------
-    n_agents: int = 3
-    """N good agents (the adversarial tasks add one adversary)."""
-    fov_deg: float = 100.0
-    """Camera (and OWC receiver) FOV in degrees; *paper* ~100 deg."""
-    scan_width: int = 64
-    """W, pixels of the 1D RGB scan."""
-    max_steps: int = 20
-    """Episode length; *paper*: 20 steps per episode."""
-    history: int = 3
-    """T, stacked past steps; *paper* T = 3."""
     num_envs: int = 64
     """B, environments stepped together. Ours: with one batch-256 update per 64 env steps
     (``update_every`` 1), 64 envs act once per update instead of 4 times (16 envs,
@@ -196,14 +185,20 @@ class TrainConfig:
     view direction."""
     delta_r: float = 0.001
     """*paper*: y = 1 iff r^{t+1} - r^t > delta_r (eq. 5)."""
-    g_label: str = "difference"
+    g_label: str = "matching"
     """What eq. 5's r^{t+1} - r^t is for g's label. ``team``: the shared team reward, the
     paper's literal reading; it mixes teammates' progress into 'did my view direction
     help' (issue 13: at 600K steps only ~30 % of the directions the search chose faced an
     uncovered landmark). ``difference`` (simple_spread; other tasks fall back to team): the
     change of the team reward that the agent's own move made, R(P') - R(P' with the agent
     still at its old position), on the true positions centralised training has -- a
-    difference reward (Wolpert and Tumer 2002). Training-time only; acting is unchanged."""
+    difference reward (Wolpert and Tumer 2002). ``matching`` (simple_spread): whether a
+    ``g_probe`` step along the direction taken lowers the cost of the best one-to-one
+    assignment of agents to landmarks (the sum of agent-landmark distances, minimised over
+    assignments), teammates at their new positions: every agent then has a landmark of its
+    own to turn to, where eq. 1's minimum gives an agent that is nobody's nearest no signal,
+    and the label does not depend on the step length the actor chose. Training-time only;
+    acting is unchanged."""
     vc_random_prob: float = 0.3
     """Ours: during training theta is a uniformly random candidate with this probability, else
     the f/g search result (Algorithm 2). Random directions give f and g data about every angle;
@@ -214,6 +209,16 @@ class TrainConfig:
     only *that* an entity is somewhere in the ~100 deg FOV, so f cannot tell which of the
     36 candidates faces it; measured with f/g from eq. 2 alone, even an oracle distance s
     covered only 23% of the landmarks. Set False for the paper's inputs exactly."""
+    g_scan_bearings: bool = True
+    """Ours, beyond eq. 4: g also gets the own-scan bearings f gets, with each entity's apparent
+    width (``features.scan_bearings(with_width=True)``). Eq. 4's g sees positions, view
+    directions and topology rows only, so it cannot tell whether the landmark a candidate view
+    shows is near or far, or the one a teammate already stands on. Measured together with
+    ``g_label = "matching"`` (OWC + vc, 400K steps, seed 0, 4,000 episodes, results/ablation.md):
+    75.9 +- 0.9 % against 69.5 +- 0.9 % with neither."""
+    g_probe: float = 0.02
+    """m: the probe step of ``g_label = "matching"`` (small: the label is the sign of a
+    directional derivative, so it does not depend on the step length the actor chose)."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
@@ -305,7 +310,14 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
-        return strict_from_dict(cls, d)
+        """From a checkpoint's JSON; a field added since it was written takes the value that
+        reproduces it (ADDED_LATER), not today's default."""
+        return strict_from_dict(cls, {**ADDED_LATER, **d})
+
+
+# Fields added after checkpoints were written without them, with the value those were
+# trained with (their network shapes depend on it).
+ADDED_LATER = {"g_scan_bearings": False}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them.
@@ -313,5 +325,6 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "conv_layers", "conv_filters", "conv_kernel", "conv_stride", "conv_padding",
                "mlp_layers", "mlp_hidden", "fg_layers", "fg_hidden", "lstm_hidden",
                "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
+               "g_scan_bearings",
                "critic_input", "f_theta_input", "history_mask", "world_frame_actions",
                "critic_geometry")

@@ -35,11 +35,10 @@ from .policy import Policy
 def env_config(cfg: TrainConfig, batch_size: int, seed: int, comm: Optional[str] = None):
     """The env of training and evaluation. Its scans are uint8 (a quarter of the bytes the
     simulator writes; features.scan_input turns them into the same floats)."""
+    from owc_common.world import world_values
     from owc_sim.core import EnvConfig
-    return EnvConfig(task=cfg.task, batch_size=batch_size, n_agents=cfg.n_agents,
-                     comm=comm or cfg.comm, fov_deg=cfg.fov_deg, scan_width=cfg.scan_width,
-                     max_steps=cfg.max_steps, seed=seed, history=cfg.history,
-                     scan_dtype="uint8")
+    world = {**world_values(cfg), "comm": comm or cfg.comm}
+    return EnvConfig(**world, batch_size=batch_size, seed=seed, scan_dtype="uint8")
 
 
 @torch.no_grad()

@@ -61,6 +61,11 @@ class EnvSpec:
         return self.history * self.n_entities * 3
 
     @property
+    def g_bearing_dim(self) -> int:
+        """scan_bearings(with_width=True): seen, cos, sin, width per history step and entity."""
+        return self.history * self.n_entities * 4
+
+    @property
     def comm_dim(self) -> int:
         return self.history * self.n_agents * (5 + self.n_entities)
 
@@ -134,11 +139,16 @@ def entity_pixels(scans: torch.Tensor, palette: torch.Tensor, fov: float):
     return n, (hit * off[:, None]).sum(-2) / n.clamp_min(1.0)
 
 
-def scan_bearings(scans: torch.Tensor, palette: torch.Tensor, fov: float) -> torch.Tensor:
+def scan_bearings(scans: torch.Tensor, palette: torch.Tensor, fov: float,
+                  with_width: bool = False) -> torch.Tensor:
     """Where in its own scans each entity is: [B, A', T*M*3] = per history step and entity
-    (seen, cos, sin of the mean pixel angle relative to that step's view direction)."""
+    (seen, cos, sin of the mean pixel angle relative to that step's view direction); with
+    ``with_width`` a 4th column, the entity's share of the scan's pixels (its apparent width,
+    which says how far it is): [B, A', T*M*4]."""
     b, a = scans.shape[:2]
     n, ang = entity_pixels(scans, palette, fov)                          # [B, A, T, M]
     seen = (n > 0).float()
-    out = torch.stack([seen, torch.cos(ang) * seen, torch.sin(ang) * seen], -1)
-    return out.reshape(b, a, -1)
+    cols = [seen, torch.cos(ang) * seen, torch.sin(ang) * seen]
+    if with_width:
+        cols.append(n / scans.shape[-2])
+    return torch.stack(cols, -1).reshape(b, a, -1)

@@ -23,6 +23,7 @@ outputs (vc: s only; base: theta and s).
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 from typing import Dict, List, Optional
 
@@ -33,7 +34,7 @@ from owc_sim.core.env import state_positions
 from owc_sim.core.scenarios import SimpleSpread
 
 from .config import TrainConfig
-from .features import EnvSpec, g_history, obs_vectors
+from .features import EnvSpec, obs_vectors
 from .policy import Policy, TeamModel, critic_action, history_valid, squash
 from .replay import ReplayBuffer
 from .vc import f_loss, g_loss
@@ -87,6 +88,20 @@ def record_step(learner, policy: Policy, obs, act_info: dict, reward, prev_rewar
                        final=True)
 
 
+def matching_cost(agent_pos: torch.Tensor, landmark_pos: torch.Tensor) -> torch.Tensor:
+    """The cost of the best one-to-one assignment of agents to landmarks (A == L): the sum of
+    agent-landmark distances, minimised over the A! assignments. [..., A, 2], [..., L, 2] m
+    -> [...] m. Brute force over permutations: A! x A terms, fine up to A ~ 7."""
+    a = agent_pos.shape[-2]
+    if landmark_pos.shape[-2] != a:
+        raise ValueError(f"matching_cost needs as many landmarks as agents, got "
+                         f"{landmark_pos.shape[-2]} and {a}")
+    d = torch.cdist(agent_pos, landmark_pos.expand(*agent_pos.shape[:-2], a, 2))
+    perms = torch.tensor(list(itertools.permutations(range(a))), device=d.device)  # [P, A]
+    cost = d[..., torch.arange(a, device=d.device), perms].sum(-1)      # [..., P]
+    return cost.min(-1).values
+
+
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     with torch.no_grad():
         t = list(target.parameters())
@@ -116,7 +131,7 @@ class FGTrainer:
             team = self.policy.teams[ti]
             sel = team.agents
             st, cm = state[:, sel], comm[:, sel]
-            hist_g = g_history(st, cm, sel, self.spec.history, a)
+            hist_g = self.policy.g_input(st, cm, sel, o.scans[:, sel])
             hist_g = hist_g.reshape(-1, hist_g.shape[-1])
             hist = self.policy.f_input(torch.cat([st, cm], -1), o.scans[:, sel])
             hist = hist.reshape(hist_g.shape[0], -1)
@@ -148,11 +163,20 @@ class FGTrainer:
             return gain, torch.isfinite(gain)
         a, e = self.spec.n_agents, self.spec.n_entities
         pos = state_positions(buf.get("state", row, env), e)
-        pos2 = state_positions(buf.get("state", nrow, env), e)
+        nstate = buf.get("state", nrow, env)
+        pos2 = state_positions(nstate, e)
         lm, new, old = pos2[:, a:], pos2[:, :a], pos[:, :a]
         cf = new[:, None].repeat(1, a, 1, 1)                            # [N, A(i), A, 2]
         idx = torch.arange(a, device=cf.device)
         cf[:, idx, idx] = old
+        if self.cfg.g_label == "matching":
+            # the direction taken is the agent's view direction after the step (state rows
+            # end with cos / sin of every agent's view direction)
+            vd = nstate[:, 2 * e:].reshape(-1, 2, a).transpose(1, 2)   # [N, A, 2] cos, sin
+            probe = cf.clone()
+            probe[:, idx, idx] = old + self.cfg.g_probe * vd
+            gain = matching_cost(cf, lm[:, None]) - matching_cost(probe, lm[:, None])
+            return gain, torch.ones_like(gain, dtype=torch.bool)
         r_new = SimpleSpread.team_reward(new, lm)                       # [N]
         r_cf = SimpleSpread.team_reward(cf, lm[:, None])                # [N, A]
         gain = r_new[:, None] - r_cf

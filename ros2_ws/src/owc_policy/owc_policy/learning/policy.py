@@ -87,7 +87,8 @@ class TeamModel(nn.Module):
             else:
                 self.f = FNet(hist + extra_f, m, cfg.n_directions, cfg.fg_hidden,
                               cfg.fg_layers)
-            self.g = GNet(hist, m, cfg.fg_hidden, cfg.fg_layers)
+            extra_g = spec.g_bearing_dim if cfg.g_scan_bearings else 0
+            self.g = GNet(hist + extra_g, m, cfg.fg_hidden, cfg.fg_layers)
 
     # -- feature pipeline --------------------------------------------------------------
     def features(self, scan_in, state, comm, rnn=None):
@@ -201,9 +202,10 @@ class Policy(nn.Module):
             for ti, agents in enumerate(spec.teams))
         self.register_buffer("max_dist", torch.tensor(spec.max_distance, dtype=torch.float32))
         self.register_buffer("angles", candidate_angles(cfg.n_directions))
-        if cfg.f_scan_bearings and spec.palette is None and any(
+        if (cfg.f_scan_bearings or cfg.g_scan_bearings) and spec.palette is None and any(
                 cfg.team_method(ti == 1) == "vc" for ti in range(len(spec.teams))):
-            raise ValueError("f_scan_bearings needs EnvSpec.palette (the entity colours)")
+            raise ValueError("f_scan_bearings / g_scan_bearings need EnvSpec.palette (the entity "
+                             "colours)")
         pal = spec.palette if spec.palette is not None else [[0.0] * 3] * spec.n_entities
         self.register_buffer("palette", torch.tensor(pal, dtype=torch.float32))
         self.fov = math.radians(cfg.fov_deg)
@@ -251,6 +253,15 @@ class Policy(nn.Module):
         if not self.cfg.f_scan_bearings:
             return hist
         return torch.cat([hist, scan_bearings(scans, self.palette, self.fov)], -1)
+
+    def g_input(self, state: torch.Tensor, comm: torch.Tensor, agents: Sequence[int],
+                scans: torch.Tensor) -> torch.Tensor:
+        """g's history input [B, A', D_g] (+ own-scan bearings and widths, see
+        TrainConfig.g_scan_bearings)."""
+        hist_g = g_history(state, comm, agents, self.spec.history, self.spec.n_agents)
+        if not self.cfg.g_scan_bearings:
+            return hist_g
+        return torch.cat([hist_g, scan_bearings(scans, self.palette, self.fov, True)], -1)
 
     def team_of(self, agent: int) -> int:
         return 1 if self.spec.is_adversary[agent] else 0
@@ -312,7 +323,7 @@ class Policy(nn.Module):
                 st, cm = state[:, sel], comm[:, sel]
                 hist_g0 = torch.cat([st, cm], -1)
                 hist = self.f_input(hist_g0, obs.scans[:, sel]).reshape(b * len(sel), -1)
-                hist_g = g_history(st, cm, ag_idx, self.spec.history, self.spec.n_agents)
+                hist_g = self.g_input(st, cm, ag_idx, obs.scans[:, sel])
                 k_best = search(team.f, team.g, hist, hist_g.reshape(b * len(sel), -1))
                 k_best = k_best.reshape(b, len(sel))
                 bins_greedy[:, sel] = k_best

@@ -32,12 +32,12 @@ class ScriptedSpread:
     """Observation-only simple_spread policy (see module doc). Stateful: call reset()."""
 
     def __init__(self, palette: Sequence[Sequence[float]], entity_names: List[str],
-                 n_agents: int, fov_deg: float, max_distance: float,
+                 n_agents: int, fov_rad: float, max_distance: float,
                  landmark_radius: float) -> None:
         self.palette = torch.as_tensor(palette, dtype=torch.float32)  # [M, 3]
         self.landmarks = [k for k, n in enumerate(entity_names) if n.startswith("landmark")]
         self.n_agents = n_agents
-        self.fov = math.radians(fov_deg)
+        self.fov = fov_rad
         self.s_max = max_distance
         self.r = landmark_radius
         self.parked = None        # [B, A] bool
@@ -103,4 +103,4 @@ def make_scripted(cfg, env) -> ScriptedSpread:
         raise ValueError(f"the scripted reference policy is for simple_spread, not {cfg.task!r}")
     from owc_sim.core.scenarios import SimpleSpread
     return ScriptedSpread(env.palette.tolist(), list(env.entity_names), env.n_agents,
-                          cfg.fov_deg, float(env.max_distance[0]), SimpleSpread.landmark_size)
+                          math.radians(cfg.fov_deg), float(env.max_distance[0]), SimpleSpread.landmark_size)

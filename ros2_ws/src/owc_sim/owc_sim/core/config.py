@@ -9,8 +9,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Optional
 
-TASKS = ("simple_spread", "predator_prey", "keep_away")
-COMM_MODES = ("full", "owc", "none")
+from owc_common.world import COMM_MODES, TASKS, World
+
 SCAN_DTYPES = ("float32", "uint8")
 
 
@@ -19,20 +19,14 @@ def _fail(name: str, value: object, allowed: str) -> None:
 
 
 @dataclass
-class EnvConfig:
-    task: str = "simple_spread"          # one of TASKS
+class EnvConfig(World):
+    # task, n_agents, comm, fov_deg, scan_width, max_steps, history: owc_common.world.World
     batch_size: int = 1                  # B, number of environments stepped together
-    n_agents: int = 3                    # N good agents (tasks add one adversary)
-    comm: str = "owc"                    # one of COMM_MODES
-    fov_deg: float = 100.0               # camera FOV, degrees, (0, 360]
-    scan_width: int = 64                 # W, pixels per line scan
     scan_dtype: str = "float32"          # Observation.scans: "float32" RGB in [0, 1], or
     # "uint8" the same colours as 0..255 (exact: palette values are k/255; a quarter of the
     # bytes). The learner converts at its network input (features.scan_input), bit for bit.
-    max_steps: int = 20                  # episode length; done[b] when reached
     seed: int = 0                        # seeds the generator when make_env gets none
     device: str = "cpu"
-    history: int = 3                     # T, stacked steps in the observation
     rx_fov_deg: Optional[float] = None   # OWC receiver FOV, degrees; None = camera FOV
     owc_max_range: Optional[float] = None  # m; None = unlimited (paper's simulation)
     owc_ber: float = 0.0                 # bit-error rate; a frame with any bit error is dropped
