@@ -13,7 +13,8 @@ policy's ``cmd`` writer loses liveliness (a killed policy), or when silent for
 ``cmd_timeout_s``; the others go on. Every input is checked (owc_common.validate) and a bad
 one dropped and counted. Given ``checkpoint``, the world is the checkpoint's and a world
 parameter that disagrees stops the node at start (exit 2, owc_common.world). The logic is in
-owc_sim.twin and owc_sim.sim_params (pure); this file only converts messages.
+owc_sim.twin_loop (the lockstep / realtime state machine), owc_sim.twin and owc_sim.sim_params
+(pure); this file declares the parameters, converts messages and publishes.
 """
 from __future__ import annotations
 
@@ -36,23 +37,21 @@ from owc_common.node_params import Finished, declare, run_node
 from owc_common.qos import CMD_WATCH_LEASE_S, graph_qos, latched_qos, lease_qos
 
 from .sim_params import SimParams
-from .twin import Light, OpticalChannel, SimTwin, Timeouts, stamp_of, tick_of
+from .twin import Light, State, stamp_of
+from .twin_loop import Out, Publish, Round, TwinLoop
 
 
 class SimNode(Node):
-    """The sim twin on the graph: SimTwin + OpticalChannel behind topics and a service."""
+    """The sim twin on the graph: TwinLoop behind topics and a service."""
 
     def __init__(self) -> None:
         super().__init__("sim")
         p = self.p = declare(self, SimParams, world=True)
-        self.dt = 1.0 / p.rate_hz
-        self.twin = SimTwin(p.env, seed=p.seed, block=p.block,
-                            timeouts=Timeouts(p.resend_s, p.cmd_timeout_s))
-        n = self.n = self.twin.n
-        self.max_s = [float(s) for s in self.twin.env.max_distance.tolist()]
-        self.channel = OpticalChannel(n, p.n_slots or n, p.channel_ber, p.channel_seed)
+        self.loop = TwinLoop.from_params(p)
+        n = self.n = self.loop.n
+        self.max_s = self.loop.max_distance()
         self.guard = Guard(self, extra=lambda: {
-            f"robot{i}.stopped": int(i not in self.twin.active) for i in range(n)})
+            f"robot{i}.stopped": int(i not in self.loop.twin.active) for i in range(n)})
         qos = graph_qos()
         ns = [f"robot{i}/" for i in range(n)]
         self.pub_pose = [self.create_publisher(RobotPose, s + "pose", qos) for s in ns]
@@ -74,26 +73,34 @@ class SimNode(Node):
             self.guard.subscribe(OpticalSignal, s + "owc/light_out",
                                  lambda m, i=i: self.on_light(i, m))
         self.create_service(ResetWorld, "reset_world", self.on_reset)
-        self.covered, self.summary = [], None
-        if p.summary_path:
-            self.summary = open(p.summary_path, "a")
-        self.publish(self.twin.reset())
-        period = self.dt if p.mode == "realtime" else 0.05
-        self.create_timer(period, self.on_timer, clock=steady_clock())
+        self.summary = open(p.summary_path, "a") if p.summary_path else None
+        self.carry_out(self.loop.start())
+        self.create_timer(self.loop.timer_period_s, lambda: self.carry_out(self.loop.timer()),
+                          clock=steady_clock())
         self.get_logger().info(f"{p.task} x{n} robots, comm {p.comm}, {p.mode}")
 
-    # -- publishing ------------------------------------------------------------------
-    def stamp(self, tick: int):
-        sec, nsec = stamp_of(tick, self.dt)
-        return Time(sec=sec, nanosec=nsec)
+    # -- outputs ---------------------------------------------------------------------
+    def carry_out(self, out: Out) -> None:
+        for level, text in out.log:
+            getattr(self.get_logger(), level)(text)
+        if out.diagnostics:
+            self.guard.publish()
+        for a in out.actions:
+            if isinstance(a, Publish):
+                self.publish(a.state)
+            elif isinstance(a, Round):
+                self.send_round(a.lights)
+            elif self.summary:
+                self.summary.write(json.dumps(a.record) + "\n")
+                self.summary.flush()
+        if out.finished:
+            time.sleep(0.3)  # let the last messages leave before the process does
+            raise Finished()
 
-    def publish(self, st, repeat: bool = False) -> None:
-        stamp = self.stamp(st.tick)
+    def publish(self, st: State) -> None:
+        sec, nsec = stamp_of(st.tick, self.loop.dt)
+        stamp = Time(sec=sec, nanosec=nsec)
         self.pub_clock.publish(Clock(clock=stamp))
-        if not repeat:
-            self.round_sent = None
-            self.covered = [] if st.step == 0 else self.covered
-            self.covered.append(st.covered_fraction)
         ep = EpisodeStatus(task=self.p.task, episode=st.episode, step=st.step,
                            max_steps=self.p.max_steps, done=st.done,
                            reward=st.reward.tolist(),
@@ -103,7 +110,7 @@ class SimNode(Node):
         ep.header.stamp, ep.header.frame_id = stamp, "world"
         self.pub_ep.publish(ep)
         links = np.asarray(st.heard, np.uint8).reshape(-1).tolist()
-        if links != list(self.links_msg.heard):
+        if links != list(self.links_msg.heard):   # latched: only a change is news
             self.links_msg.heard = links
             self.links_msg.header.stamp, self.links_msg.header.frame_id = stamp, "world"
             self.pub_links.publish(self.links_msg)
@@ -119,7 +126,7 @@ class SimNode(Node):
             img.header.stamp, img.header.frame_id = stamp, f"robot{i}/camera"
             self.pub_img[i].publish(img)
 
-    def send_round(self, lights) -> None:
+    def send_round(self, lights: dict[int, list[Light]]) -> None:
         for i, seen in lights.items():
             for lt in seen:
                 m = OpticalSignal(robot_id=i, slot=lt.slot, chip_rate=float(lt.chip_rate),
@@ -128,130 +135,47 @@ class SimNode(Node):
                 self.pub_light[i].publish(m)
 
     # -- inputs ----------------------------------------------------------------------
-    def on_cmd(self, i: int, m) -> None:
+    def on_cmd(self, i: int, m: MoveCommand) -> None:
         cmd = self.guard.take(f"robot{i}/cmd", v.check_command, m, i, self.max_s[i])
-        if cmd is None:
-            return
-        stop, theta, s = cmd
-        was_active = i in self.twin.active
-        if self.p.mode == "realtime":
-            self.twin.command_realtime(i, theta, s, stop)
-        else:
-            tick = tick_of(m.header.stamp.sec, m.header.stamp.nanosec, self.dt)
-            if self.twin.command(i, tick, theta, s, stop):
-                self.go_on()
-        if stop and was_active:       # say so at once: who watches sees the stop now
-            self.get_logger().info(f"robot {i} stopped (its stop command)")
-            self.guard.publish()
+        if cmd is not None:
+            stop, theta, s = cmd
+            stamp = (m.header.stamp.sec, m.header.stamp.nanosec)
+            self.carry_out(self.loop.command(i, stamp, theta, s, stop))
 
     def on_liveliness(self, i: int, e) -> None:
-        """A policy's cmd writer lost (killed) or gone: stop its robot, the others go on."""
+        """A policy's cmd writer lost (killed) or gone: its robot stops, the others go on."""
         if e.alive_count == 0 and (e.not_alive_count_change > 0 or e.alive_count_change < 0):
-            if self.twin.stop(i, "liveliness"):
-                self.get_logger().warn(f"robot {i} silent (its policy's liveliness lost): "
-                                       "stopped; the others go on")
-                self.guard.publish()
-                if self.p.mode == "lockstep":
-                    self.go_on()
+            self.carry_out(self.loop.lost(i))
 
-    def go_on(self) -> None:
-        """After a command or a stop: deliver the round / step if nobody is missing."""
-        if self.round_sent is None:
-            self.maybe_deliver()
-        self.maybe_step()
-
-    def on_light(self, i: int, m) -> None:
+    def on_light(self, i: int, m: OpticalSignal) -> None:
         light = self.guard.take(f"robot{i}/owc/light_out", v.check_light, m,
-                                self.channel.n_slots)
-        if light is None:
-            return
-        slot, chips, rate = light
-        st = self.twin.state
-        tick = tick_of(m.header.stamp.sec, m.header.stamp.nanosec, self.dt)
-        if self.p.mode == "lockstep" and (tick != st.tick or self.round_sent is not None):
-            if tick == st.tick and self.round_sent is not None:
-                self.send_round(self.round_sent)  # a resent beacon: someone missed it
-            return
-        self.channel.add(Light(i, slot, chips, (m.header.stamp.sec, m.header.stamp.nanosec),
-                               rate))
-        self.maybe_deliver()
+                                self.loop.channel.n_slots)
+        if light is not None:
+            slot, chips, rate = light
+            stamp = (m.header.stamp.sec, m.header.stamp.nanosec)
+            self.carry_out(self.loop.light(i, slot, chips, rate, stamp))
 
-    def maybe_deliver(self) -> None:
-        st = self.twin.state
-        if self.p.mode == "lockstep" and self.channel.complete(self.twin.active):
-            self.round_sent = self.channel.deliver(st.heard, True, stamp_of(st.tick, self.dt))
-            self.send_round(self.round_sent)
-
-    def maybe_step(self) -> None:
-        if self.twin.all_commanded():
-            self.advance(self.twin.step())
-
-    def advance(self, st) -> None:
-        if st.done:
-            self.publish(st)
-            self.finish_episode(st)
-            if self.p.episodes and st.episode + 1 >= self.p.episodes:
-                time.sleep(0.3)  # let the last messages leave before the process does
-                raise Finished()
-            st = self.twin.reset()
-        self.publish(st)
-
-    def finish_episode(self, st) -> None:
-        c = self.covered
-        rec = {"episode": st.episode, "covered": c, "arrival_10": c[min(10, len(c) - 1)],
-               "arrival_20": c[min(20, len(c) - 1)],
-               "stopped": sorted(set(range(self.n)) - self.twin.active),
-               "final_pos": st.pos.round(5).tolist()}
-        if self.summary:
-            self.summary.write(json.dumps(rec) + "\n")
-            self.summary.flush()
-
-    def on_timer(self) -> None:
-        if self.p.mode == "realtime":
-            if self.channel.pending:
-                st = self.twin.state
-                self.send_round(self.channel.deliver(st.heard, False, stamp_of(st.tick, self.dt)))
-            if self.twin.realtime_silent():
-                self.guard.publish()
-            return self.advance(self.twin.step())
-        beacons = None if self.round_sent is not None else set(self.channel.pending)
-        action, silent = self.twin.stalled(beacons)
-        if action == "drop":
-            self.get_logger().warn(f"robots {silent} silent for more than "
-                                   f"{self.p.cmd_timeout_s:g} s: stopped")
-            self.guard.publish()
-            self.go_on()
-        elif action == "resend":
-            self.publish(self.twin.state, repeat=True)  # same tick again (start-up)
-            if self.round_sent is not None:
-                self.send_round(self.round_sent)
-
-    def on_reset(self, req, res):
-        res.success, res.message, res.episode = self.reset_world(req)
-        return res
-
-    def reset_world(self, req):
-        n, tw = self.n, self.twin
-        m = len(tw.env.entity_names) - n
+    def on_reset(self, req: ResetWorld.Request, res: ResetWorld.Response
+                 ) -> ResetWorld.Response:
         self.guard.drops.seen("reset_world")
         try:
-            v.check_reset(req, n, m, self.p.env.field_half_size)
+            v.check_reset(req, self.n, len(self.loop.twin.env.entity_names) - self.n,
+                          self.p.env.field_half_size)
         except v.Invalid as e:
             self.guard.drop("reset_world", e.field, str(e))
-            return False, f"refused: {e}", 0
-        if req.seed >= 0:
-            pl = tw.random_placement(int(req.seed))
-        else:
-            pl = tw.placement(tw.episode + 1)
-        if len(req.robot_x):
-            pl.agent_pos = np.stack([req.robot_x, req.robot_y], -1).astype(np.float32)
-        if len(req.robot_view_direction):
-            pl.agent_dir = np.asarray(req.robot_view_direction, np.float32)
-        if len(req.landmark_x):
-            pl.landmark_pos = np.stack([req.landmark_x, req.landmark_y], -1).astype(np.float32)
-        self.channel.pending = {}
-        self.publish(tw.reset(pl))
-        return True, f"{n} robots, seed {req.seed}", tw.episode
+            res.success, res.message, res.episode = False, f"refused: {e}", 0
+            return res
+
+        def xy(x, y):
+            return np.stack([x, y], -1) if len(x) else None
+        pl = self.loop.placement_for(
+            int(req.seed), xy(req.robot_x, req.robot_y),
+            np.asarray(req.robot_view_direction) if len(req.robot_view_direction) else None,
+            xy(req.landmark_x, req.landmark_y))
+        self.carry_out(self.loop.reset_world(pl))
+        res.success, res.message = True, f"{self.n} robots, seed {req.seed}"
+        res.episode = self.loop.twin.episode
+        return res
 
     def close(self) -> None:
         if self.summary:

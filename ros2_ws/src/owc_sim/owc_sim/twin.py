@@ -1,7 +1,8 @@
 """The sim twin, pure (no ROS): one env of the core world driven by per-robot commands, the
 episode schedule, and the optical channel between the robots' transceivers.
 
-The sim node is a thin adapter around ``SimTwin`` and ``OpticalChannel``.
+The sim node is a thin adapter around ``owc_sim.twin_loop.TwinLoop``, which drives ``SimTwin``
+and ``OpticalChannel`` on the node's inputs (lockstep rounds, resends, drops, episode ends).
 
 Episodes: episode k starts from placement k of ``placements(cfg, n, seed)``, i.e. env k of a
 batched core env of n envs with that seed after its first ``reset()``: exactly the episodes
@@ -30,6 +31,8 @@ from typing import Callable, Dict, List, Optional, Sequence, Set, Tuple
 
 import numpy as np
 import torch
+
+from owc_common.optical_channel import combine, dark
 
 from .core import EnvConfig, make_env
 
@@ -242,10 +245,11 @@ class OpticalChannel:
     """Light between transceivers, from the simulator's geometry.
 
     ``heard[i, j]`` (the core's ``owc_links``: Tx j inside Rx i's FOV with line of sight, or
-    every pair for comm full, none for comm none) decides what reaches receiver i. Signals in
-    the same slot add up (OR): two transmitters configured into one slot collide, and the
-    receiver's CRC / Manchester check drops the result. ``ber`` flips chips independently
-    (numpy Generator seeded with ``seed``: reproducible).
+    every pair for comm full, none for comm none) decides what reaches receiver i. What it
+    sees is ``owc_common.optical_channel.combine``, the model the link layer is tested with:
+    signals in the same slot add up (OR), so two transmitters configured into one slot collide
+    and the receiver's CRC / Manchester check drops the result; ``ber`` flips chips
+    independently (numpy Generator seeded with ``seed``: reproducible).
     """
 
     def __init__(self, n_robots: int, n_slots: int, ber: float = 0.0, seed: int = 0) -> None:
@@ -278,14 +282,10 @@ class OpticalChannel:
                 seen = [lt for lt in by_slot.get(s, []) if lt.robot != i and heard[i, lt.robot]]
                 if not seen:
                     if every_slot:
-                        lights.append(Light(i, s, np.zeros(0, np.uint8), stamp))
+                        lights.append(Light(i, s, dark(0), stamp))
                     continue
-                n_chips = max(lt.chips.size for lt in seen)
-                chips = np.zeros(n_chips, np.uint8)
-                for lt in seen:
-                    chips[:lt.chips.size] |= lt.chips
-                if self.ber > 0:
-                    chips ^= (self.rng.random(n_chips) < self.ber).astype(np.uint8)
+                # the link layer's model: OR of the light in view, then chip errors
+                chips = combine([lt.chips for lt in seen], ber=self.ber, rng=self.rng)
                 st = seen[0].stamp if len(seen) == 1 else stamp
                 lights.append(Light(i, s, chips, st, seen[0].chip_rate))
             if lights:

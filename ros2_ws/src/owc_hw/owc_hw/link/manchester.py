@@ -17,7 +17,9 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-Chips = npt.NDArray[np.uint8]
+# Chips and their check are the optical channel's unit, shared with the sim twin: one definition
+# in owc_common (re-exported here for frame.py and the link layer's callers).
+from owc_common.optical_channel import Chips, as_chips
 
 
 class ManchesterError(ValueError):
@@ -40,16 +42,6 @@ def encode(data: bytes | bytearray | memoryview) -> Chips:
     chips[0::2] = 1 - bits
     chips[1::2] = bits
     return chips
-
-
-def as_chips(chips: npt.ArrayLike) -> Chips:
-    """Validate and convert to a uint8 0/1 array; raises ValueError on other values or shapes."""
-    arr = np.asarray(chips)
-    if arr.ndim != 1:
-        raise ValueError(f"chips must be a 1-D array, got shape {arr.shape}")
-    if arr.size and (arr.dtype.kind not in "biu" or arr.min() < 0 or arr.max() > 1):
-        raise ValueError("chips must be integers 0 or 1")
-    return arr.astype(np.uint8, copy=False)
 
 
 def decode_bits(chips: npt.ArrayLike) -> Chips:
