@@ -503,3 +503,27 @@ def test_a_checkpoint_written_before_g_scan_bearings_loads_as_it_was_trained():
     del old["g_scan_bearings"]                      # a config.json of an older run
     assert TrainConfig.from_dict(old).g_scan_bearings is False
     assert TrainConfig().g_scan_bearings is True     # today's default
+
+
+def test_entity_aim_faces_the_entity_g_credits_not_the_middle_of_the_view():
+    """Entity 0 is in view at candidates 10..20, entity 1 at 18..28; g wants entity 0 (and a
+    little entity 1), so the best view {0, 1} is candidates 18..20: its middle (19) is 40 deg
+    off entity 0, which sits at candidate 15."""
+    from owc_policy.learning.vc import arc_centre, entity_aim
+
+    class G:  # g's two-stage interface, scores by hand
+        def from_first(self, first, s):
+            return 5.0 * s[:, 0] + 0.1 * s[:, 1]
+
+    p = torch.zeros(1, 36, 2)
+    p[0, 10:21, 0] = 0.9
+    p[0, 18:29, 1] = 0.9
+    bits = (p > 0.5).float()
+    q = torch.sigmoid(G().from_first(None, bits[0]))[None]           # [1, K]
+    best = arc_centre(q)
+    assert int(best) == 19
+    assert int(entity_aim(G(), torch.zeros(1, 4), p, best)) == 15
+    p_none = torch.zeros(1, 36, 2)                                   # nothing predicted
+    assert int(entity_aim(G(), torch.zeros(1, 4), p_none, best)) == 19  # falls back
+    with pytest.raises(ValueError, match="vc-aim"):
+        TrainConfig(vc_aim="middle")

@@ -129,3 +129,18 @@ def test_uint8_env_scans_train_exactly_as_float_ones(tmp_path, monkeypatch):
     (e8, m8, w8), (e32, m32, w32) = runs["uint8"], runs["float32"]
     assert e8 == e32 and m8 == m32
     assert w8.keys() == w32.keys() and all(torch.equal(w8[k], w32[k]) for k in w8)
+
+
+def test_eval_can_aim_the_search_at_the_entity(tmp_path):
+    """--vc-aim overrides where a vc checkpoint's search turns (acting only), and says so."""
+    args = ["--steps", "160", "--num-envs", "8", "--learning-starts", "80", "--batch-size",
+            "32", "--mlp-hidden", "32", "--fg-hidden", "32", "--conv-filters", "8",
+            "--runs-dir", str(tmp_path), "--progress", "false", "--name", "vc",
+            "--final-eval-episodes", "0"]
+    train_main(args)
+    common = ["--checkpoint", str(tmp_path / "vc" / "checkpoint"), "--episodes", "16",
+              "--batch-size", "16", "--progress", "false"]
+    assert eval_main(common)["vc_aim"] == "view"          # as trained
+    assert eval_main(common + ["--vc-aim", "entity"])["vc_aim"] == "entity"
+    with pytest.raises(SystemExit):
+        eval_main(common + ["--vc-aim", "middle"])

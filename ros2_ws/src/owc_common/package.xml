@@ -14,6 +14,8 @@
   <!-- safe_torch and world read torch.save files (imported when called) -->
   <exec_depend>python3-torch</exec_depend>
 
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

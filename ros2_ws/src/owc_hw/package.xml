@@ -24,6 +24,8 @@
        imports owc_sim.core, lazily, to render the sim scan of a recorded pose; no node does.
        picamera2 (camera source "picamera2") is apt python3-picamera2 on Raspberry Pi OS only. -->
 
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer="owc developers",
     maintainer_email="dev@owc.local",
-    description="OWC link layer and transceiver, camera line scan + Sim2Real, toio drive, firmware.",
+    description="OWC link layer and transceiver, camera line scan + Sim2Real, toio drive, "
+                "firmware.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -7,7 +7,9 @@ PACKAGE = "owc_policy"
 
 
 def checkpoint_files() -> list[tuple[str, list[str]]]:
-    """Shipped checkpoints go to share/owc_policy/checkpoints/<name>/ (one data_files entry per dir)."""
+    """Shipped checkpoints go to share/owc_policy/checkpoints/<name>/ (one data_files entry
+    per dir).
+    """
     entries: dict[str, list[str]] = {}
     for path in sorted(glob("checkpoints/**/*", recursive=True)):
         if Path(path).is_file():

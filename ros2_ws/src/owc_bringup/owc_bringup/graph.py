@@ -115,7 +115,8 @@ def sim_twin(checkpoint: str, robots: int = 3, task: str = "", comm: str = "owc"
     """scripts/run_graph.sh's graph: the recorder (mcap set), the sim (mode sim), the MCU bridge
     (link serial: firmware in the loop, ports under ``ports``), per robot toio + camera (mode
     hw) and the robot nodes. episodes > 0 also sets the sim's block: episode k is env k of
-    evaluate(episodes=N, batch_size=N) (docs/GRAPH.md); 0 runs until stopped."""
+    evaluate(episodes=N, batch_size=N) (docs/GRAPH.md); 0 runs until stopped.
+    """
     out: List[NodeSpec] = []
     if mcap:
         out.append(NodeSpec("recorder", "owc_bringup", "recorder_node", "", {"path": mcap}))
@@ -147,7 +148,8 @@ def rig(robot_id: int, n_robots: int = 3, checkpoint: str = "", serial_port: str
         cube_name: str = "", camera_source: str = "/dev/video0", sim2real_model: str = "",
         estop_topic: str = "/estop") -> List[NodeSpec]:
     """docker/robot.sh's robot: toio, camera, line scan (+ Sim2Real), serial transceiver and,
-    with a checkpoint, the policy, under /robot<robot_id>."""
+    with a checkpoint, the policy, under /robot<robot_id>.
+    """
     ns = f"/robot{robot_id}"
     out = [NodeSpec("toio", "owc_hw", "toio_node", ns,
                     {"cube_name": cube_name, "estop_topic": estop_topic}),

@@ -1,7 +1,8 @@
 """A graph description of owc_bringup.graph (sim_twin, rig) as a ROS 2 LaunchDescription: one
 launch argument per parameter of the builder, named and typed as there, and its nodes as
 launch_ros Nodes. launch / launch_ros are imported when called (the apt ROS of the rig has
-them; the PyPI wheels have none), so importing this module needs neither."""
+them; the PyPI wheels have none), so importing this module needs neither.
+"""
 from __future__ import annotations
 
 import inspect

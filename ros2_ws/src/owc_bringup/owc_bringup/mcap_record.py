@@ -23,8 +23,9 @@ SEP = "=" * 80
 @dataclass
 class RecorderParams:
     path: str = "run.mcap"        # output file (its directory must exist)
-    scan_s: float = 0.1           # seconds between topic discovery passes (short: early
-                                  # messages of volatile topics are lost before it)
+    # seconds between topic discovery passes (short: early messages of volatile topics are lost
+    # before it)
+    scan_s: float = 0.1
 
     def __post_init__(self) -> None:
         check_range("scan_s", self.scan_s, 0.0, low_open=True)
@@ -36,7 +37,8 @@ class RecorderParams:
 def subscription_qos(offered: List[Tuple[str, str]]) -> Tuple[str, str]:
     """(reliability, durability) to request from publishers offering ``offered`` [(reliability,
     durability)] ('reliable' | 'best_effort', 'transient_local' | 'volatile'): the strongest
-    request every publisher can serve."""
+    request every publisher can serve.
+    """
     if not offered:
         raise ValueError("no publishers: nothing to match yet")
     reliability = "reliable" if all(r == "reliable" for r, _ in offered) else "best_effort"

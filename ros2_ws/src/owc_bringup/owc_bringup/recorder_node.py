@@ -4,7 +4,8 @@ Pure part: owc_bringup.mcap_record (also its parameters and the QoS rule). Each 
 subscribed with the QoS its publishers offer (as rosbag2 does): transient_local where every
 publisher latches (``/owc/links``), so the latched message is recorded whenever the recorder
 joins; best_effort where any publisher is best effort (a reliable request would match
-nothing). A topic is subscribed once it has a publisher."""
+nothing). A topic is subscribed once it has a publisher.
+"""
 from __future__ import annotations
 
 import importlib

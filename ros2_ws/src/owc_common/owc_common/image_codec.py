@@ -23,7 +23,8 @@ def scan_to_rows(scan, height: int) -> np.ndarray:
 
 def row_to_scan(image: np.ndarray, row: int) -> np.ndarray:
     """uint8 image [H, W, 3] (rgb8) -> scan [W, 3] float32 in [0, 1] of row ``row``
-    (negative counts from the bottom, as Python indexing)."""
+    (negative counts from the bottom, as Python indexing).
+    """
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3:
         raise ValueError(f"image must be [H, W, 3], got shape {img.shape}")

@@ -19,7 +19,8 @@ from .validate import Drops
 
 def steady_clock():
     """Timers that must run in real time whatever use_sim_time says (stepping, TDMA slots,
-    watchdogs, diagnostics)."""
+    watchdogs, diagnostics).
+    """
     from rclpy.clock import Clock, ClockType
     return Clock(clock_type=ClockType.STEADY_TIME)
 
@@ -39,7 +40,8 @@ class Guard:
 
     def take(self, topic: str, check: Callable[..., Any], *args) -> Any:
         """check(*args), or None (counted, warned) when a field fails. Checks never return
-        None themselves."""
+        None themselves.
+        """
         ok, value, warning = self.drops.take(topic, check, *args)
         if warning:
             self.log.warn(warning)
@@ -53,7 +55,8 @@ class Guard:
 
     def subscribe(self, cls, topic: str, callback: Callable[[Any], None], qos=None, **kw):
         """create_subscription whose callback can never end the node: an exception a check
-        did not foresee is counted as <topic>.unexpected and logged with its traceback."""
+        did not foresee is counted as <topic>.unexpected and logged with its traceback.
+        """
         def guarded(msg) -> None:
             try:
                 callback(msg)
@@ -73,8 +76,8 @@ class Guard:
                               level=DiagnosticStatus.WARN if d.dropped else DiagnosticStatus.OK,
                               message=f"{d.total_dropped} of {sum(d.received.values())} "
                                       "inputs dropped")
-        values = d.values() + [(k, str(v)) for k, v in (self.extra() if self.extra else {}
-                                                       ).items()]
+        values = d.values() + [(k, str(v)) for k, v in
+                               (self.extra() if self.extra else {}).items()]
         st.values = [KeyValue(key=k, value=v) for k, v in values]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.node.get_clock().now().to_msg()

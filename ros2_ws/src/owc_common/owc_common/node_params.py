@@ -76,7 +76,8 @@ def declare(node, cls, world: bool = False):
     """Declare every field of ``cls`` on ``node`` and return the validated instance.
 
     world: the node's world fields (task, n_agents, fov_deg, ...) come from its ``checkpoint``
-    parameter when set; one set explicitly that disagrees is refused (owc_common.world)."""
+    parameter when set; one set explicitly that disagrees is refused (owc_common.world).
+    """
     from rcl_interfaces.msg import ParameterDescriptor
 
     values = {}

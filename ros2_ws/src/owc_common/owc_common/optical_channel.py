@@ -58,7 +58,7 @@ def combine(
     out = np.zeros(n, dtype=np.uint8)
     for o, a in zip(offs, arrs):
         seg = a[: max(0, n - o)]
-        out[o : o + seg.size] |= seg
+        out[o:o + seg.size] |= seg
     return apply_ber(out, ber, rng)
 
 
@@ -80,7 +80,9 @@ def apply_ber(chips: npt.ArrayLike, ber: float, rng: np.random.Generator | None 
 
 
 def upsample(chips: npt.ArrayLike, samples_per_chip: int) -> Chips:
-    """Each chip repeated `samples_per_chip` times: light levels as a sampling receiver sees them."""
+    """Each chip repeated `samples_per_chip` times: light levels as a sampling receiver sees
+    them.
+    """
     if samples_per_chip < 1:
         raise ValueError(f"samples_per_chip must be >= 1, got {samples_per_chip}")
     return np.repeat(as_chips(chips), samples_per_chip)

@@ -30,7 +30,8 @@ def latched_qos():  # L
 
 def lease_qos(lease_s: float):  # G + lease
     """graph_qos with an AUTOMATIC liveliness lease: offered (publisher) or requested
-    (subscriber). A requesting reader matches only writers that offer at most its lease."""
+    (subscriber). A requesting reader matches only writers that offer at most its lease.
+    """
     from rclpy.duration import Duration
     from rclpy.qos import LivelinessPolicy
     q = graph_qos()

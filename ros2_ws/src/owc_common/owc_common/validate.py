@@ -94,7 +94,8 @@ def count_text(field: str, text: str, high: int) -> int:
 # -- messages --------------------------------------------------------------------------------
 def check_command(m, robot: int, max_distance: float) -> Tuple[bool, float, float]:
     """owc_msgs/MoveCommand -> (stop, theta rad, distance m). A stop ignores theta and
-    distance (the message's contract), so it is never refused for them."""
+    distance (the message's contract), so it is never refused for them.
+    """
     same("robot_id", m.robot_id, robot)
     stamp_ns("header.stamp", m.header.stamp)
     if m.stop:
@@ -138,7 +139,8 @@ FOV_TOLERANCE = 1e-4                 # rad: LineScan.fov is float32 (radians(100
 def check_scan(m, robot: int, width: int, fov: Optional[float] = None
                ) -> Tuple[int, np.ndarray]:
     """owc_msgs/LineScan -> (stamp ns, scan [W, 3] float32 in [0, 1]); W and fov (rad, None:
-    not checked) are the policy's checkpoint's: a scan of another camera is another world."""
+    not checked) are the policy's checkpoint's: a scan of another camera is another world.
+    """
     same("robot_id", m.robot_id, robot)
     k = stamp_ns("header.stamp", m.header.stamp)
     if m.width != width:
@@ -190,7 +192,8 @@ def check_beacon(m, robot: int, max_entities: int) -> Tuple[float, float, float,
 
 def check_image(m, row: int) -> Tuple[int, int]:
     """sensor_msgs/Image fields the line scan reads (row: the configured row, -1 = middle)
-    -> (height, width)."""
+    -> (height, width).
+    """
     stamp_ns("header.stamp", m.header.stamp)      # passed on in the scan's header
     if m.encoding not in ("rgb8", "bgr8"):
         raise Invalid("encoding", m.encoding, "the line scan reads rgb8 or bgr8")
@@ -229,7 +232,8 @@ def check_links(m, n: int) -> List[int]:
 
 def check_reset(req, n: int, m: int, half_size: float) -> None:
     """owc_msgs/srv/ResetWorld request: arrays of n (robots) or m (landmarks) entries or
-    none, finite, positions inside the field [-L, L]."""
+    none, finite, positions inside the field [-L, L].
+    """
     for name, size, limit in (("robot_x", n, half_size), ("robot_y", n, half_size),
                               ("robot_view_direction", n, ANGLE_LIMIT),
                               ("landmark_x", m, half_size), ("landmark_y", m, half_size)):
@@ -246,7 +250,8 @@ def check_reset(req, n: int, m: int, half_size: float) -> None:
 # -- counting ----------------------------------------------------------------------------------
 class Drops:
     """Per-node counters: messages taken in per topic, dropped per topic and field, with one
-    warning per topic.field at most every ``warn_every_s`` (a flood must not flood the log)."""
+    warning per topic.field at most every ``warn_every_s`` (a flood must not flood the log).
+    """
 
     def __init__(self, warn_every_s: float = 5.0, clock: Callable[[], float] = time.monotonic
                  ) -> None:

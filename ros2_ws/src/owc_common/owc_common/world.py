@@ -70,6 +70,8 @@ if sorted(WORLD_FIELDS) != sorted(MUST_AGREE + DEFAULTS_ONLY):  # pragma: no cov
 def world_values(obj: Any) -> Dict[str, Any]:
     """{field: value} of World's fields on ``obj`` (an EnvConfig, TrainConfig, SimParams)."""
     return {name: getattr(obj, name) for name in WORLD_FIELDS}
+
+
 CHECKPOINT_FILE = "checkpoint.pt"   # owc_policy.learning.checkpoint.FILE
 
 
@@ -81,7 +83,8 @@ def checkpoint_file(path: str) -> Path:
 
 def checkpoint_world(path: str) -> Dict[str, Any]:
     """{field: value} of WORLD_FIELDS that the checkpoint at ``path`` was trained in;
-    ParamError naming the parameter 'checkpoint' when it cannot be read."""
+    ParamError naming the parameter 'checkpoint' when it cannot be read.
+    """
     from .safe_torch import TorchFileError, load_data
 
     f = checkpoint_file(path)
@@ -108,7 +111,8 @@ def same(a: Any, b: Any) -> bool:
 def resolve(values: Mapping[str, Any], explicit: Iterable[str], world: Mapping[str, Any],
             source: str) -> Dict[str, Any]:
     """``values`` with every world field it has taken from ``world``, unless set explicitly;
-    an explicit MUST_AGREE field that differs raises ParamError naming both values."""
+    an explicit MUST_AGREE field that differs raises ParamError naming both values.
+    """
     out, explicit = dict(values), set(explicit)
     for name in WORLD_FIELDS:
         if name not in out:
@@ -125,10 +129,10 @@ def resolve(values: Mapping[str, Any], explicit: Iterable[str], world: Mapping[s
 
 def with_world(values: Mapping[str, Any], explicit: Iterable[str]) -> Dict[str, Any]:
     """A node's declared parameter values, with the world of its ``checkpoint`` parameter
-    when that is set (unchanged when it is empty)."""
+    when that is set (unchanged when it is empty).
+    """
     path = values.get("checkpoint", "")
     if not path:
         return dict(values)
     source = f"the checkpoint {str(checkpoint_file(path))!r}"
     return resolve(values, explicit, checkpoint_world(path), source)
-

@@ -1,5 +1,6 @@
 """Camera image -> line scan, pure (no ROS): take the configured row, then the Sim2Real CNN
-when a model is configured (the rig; the sim twin renders sim colours and needs none)."""
+when a model is configured (the rig; the sim twin renders sim colours and needs none).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -21,8 +22,9 @@ class LineScanParams(CameraFov):
     robot_id: int = -1            # -1: K of the namespace /robotK
     row: int = -1                 # image row that holds the scan; -1 = the middle row
     sim2real_model: str = ""      # Sim2Real model file; "" = none (sim twin)
-    checkpoint: str = ""          # the policy's checkpoint: fov_deg from its world (it must
-                                  # agree when set too); "" = fov_deg as given
+    # the policy's checkpoint: fov_deg from its world (it must agree when set too); "" = fov_deg
+    # as given
+    checkpoint: str = ""
 
     def __post_init__(self) -> None:
         check_range("fov_deg", self.fov_deg, 0.0, 360.0, low_open=True)

@@ -22,7 +22,7 @@ from owc_common.node_io import Guard
 from owc_common.node_params import declare, robot_index, run_node
 from owc_common.qos import graph_qos
 
-from .linescan_core import LineScanner, LineScanParams
+from .linescan_core import LineScanParams, LineScanner
 
 
 class LineScanNode(Node):

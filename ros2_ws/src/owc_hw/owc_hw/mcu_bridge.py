@@ -186,7 +186,8 @@ def robot_links(links_dir: Path, n: int) -> List[Path]:
 class BridgeParams:
     n_robots: int = 3                # MCUs, one per robot (2..4)
     links_dir: str = "/tmp/owc_mcu"  # pty symlinks <links_dir>/robotK
-    harness: str = ""                # "" = $OWC_ROOT/ros2_ws/src/owc_hw/firmware/sim/build/owc_link_sim
+    # "" = $OWC_ROOT/ros2_ws/src/owc_hw/firmware/sim/build/owc_link_sim
+    harness: str = ""
     firmware: str = ""               # "" = $OWC_ROOT/ros2_ws/src/owc_hw/firmware/build/owc_link.elf
     links_topic: str = "/owc/links"
     stats_period_s: float = 5.0

@@ -49,8 +49,8 @@ import numpy as np
 
 from owc_common.node_params import ParamError
 
-from .link import (BEACON_LEN, DEADMAN_MS, OVERHEAD, PROTOCOL_VERSION, FrameReceiver,
-                   McuLink, PacketDecoder, PacketType, check_beacon_payload, frame_chips,
+from .link import (BEACON_LEN, DEADMAN_MS, FrameReceiver, McuLink, OVERHEAD, PROTOCOL_VERSION,
+                   PacketDecoder, PacketType, check_beacon_payload, frame_chips,
                    parse_rx_frame, parse_stats)
 
 GUARD_CHIPS = 32  # dark chips between slots: ends any frame a slot cut off
@@ -109,6 +109,7 @@ def open_serial(port: str):
 @dataclass
 class HostStats:
     """What the host saw on the serial line (the decoder's counters plus packet-level ones)."""
+
     packets_ok: int = 0
     crc_errors: int = 0        # packet CRC (serial line), not the optical CRC
     cobs_errors: int = 0
@@ -133,7 +134,8 @@ class HostStats:
 
 def check_slot_ms(slot_ms: float, n_slots: int) -> int:
     """The whole-ms slot the firmware can use, or ParamError naming 'slot_ms' (the rule that
-    the launchers' shared parameters, scripts/node_params.sh, are tested against)."""
+    the launchers' shared parameters, scripts/node_params.sh, are tested against).
+    """
     ms = int(round(slot_ms))
     need = firmware_frame_ms()
     if ms < need or abs(ms - slot_ms) > 1e-6:
@@ -386,7 +388,8 @@ class SerialLink(Link):
         d = self.decoder.stats
         h = self.host
         h.packets_ok, h.crc_errors, h.cobs_errors = d.packets_ok, d.crc_errors, d.cobs_errors
-        h.length_errors, h.overflows, h.bytes_dropped = d.length_errors, d.overflows, d.bytes_dropped
+        h.length_errors, h.overflows, h.bytes_dropped = (d.length_errors, d.overflows,
+                                                         d.bytes_dropped)
         if d.v1_packets and not h.v1_packets:   # once: every packet of it would repeat this
             self._error(f"serial {self.port_name}: the MCU speaks serial protocol v1 (old "
                         f"firmware); its packets are refused, this host speaks v{PROTOCOL_VERSION}."

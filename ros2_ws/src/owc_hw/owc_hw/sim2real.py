@@ -53,7 +53,7 @@ class Sim2RealNet(nn.Module):
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
         c, k = cfg.channels, cfg.kernel
-        pad = dict(padding=k // 2, padding_mode="replicate")
+        pad = {"padding": k // 2, "padding_mode": "replicate"}
         self.net = nn.Sequential(nn.Conv1d(4, c, k, **pad), nn.ReLU(),
                                  nn.Conv1d(c, c, k, **pad), nn.ReLU(),
                                  nn.Conv1d(c, c, k, **pad), nn.ReLU(),

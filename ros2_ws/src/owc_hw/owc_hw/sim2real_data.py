@@ -86,7 +86,8 @@ def sim_scans(config: dict, agent_pos, agent_dir, landmark_pos, robot,
 
 def resample(scans: np.ndarray, width: int) -> np.ndarray:
     """[N, W', 3] -> [N, width, 3] by pixel-centre linear interpolation (a camera row is
-    usually wider than the sim's scan)."""
+    usually wider than the sim's scan).
+    """
     scans = np.asarray(scans, np.float32)
     w_in = scans.shape[1]
     if w_in == width:
@@ -107,7 +108,7 @@ def collect(run_path, out_path=None) -> Dict[str, np.ndarray]:
                     run["robot"])
     real = resample(run["scans"].astype(np.float32) / 255.0, sim.shape[1])
     palette = sim_world(config, 1).palette.numpy().astype(np.float32)
-    pairs = dict(real=real, sim=sim, palette=palette, config_json=json.dumps(config))
+    pairs = {"real": real, "sim": sim, "palette": palette, "config_json": json.dumps(config)}
     if out_path is not None:
         np.savez_compressed(out_path, format=PAIRS_FORMAT, version=VERSION, **pairs)
     return pairs

@@ -43,6 +43,7 @@ class MoveType(enum.IntEnum):
 
 class RotationMode(enum.IntEnum):
     """Top 3 bits of the 0x03 angle field: how the final angle is reached."""
+
     ABSOLUTE_SHORTEST = 0
     ABSOLUTE_POSITIVE = 1
     ABSOLUTE_NEGATIVE = 2
@@ -113,6 +114,7 @@ def encode_move_to(x: int, y: int, angle_deg: int, *, request_id: int = 0, timeo
 @dataclass(frozen=True)
 class PositionId:
     """Cube centre and sensor position on the mat: mat units, degrees (clockwise, 0..359)."""
+
     x: int
     y: int
     angle: int
@@ -180,7 +182,8 @@ def decode_id(payload: Union[bytes, bytearray]) -> IdMessage:
 
 def decode_motor(payload: Union[bytes, bytearray]) -> Optional[MoveResponse]:
     """A motor characteristic notification -> MoveResponse for 0x83 / 0x84; None for others
-    (e.g. 0xe0 motor speed reports, which the driver does not use)."""
+    (e.g. 0xe0 motor speed reports, which the driver does not use).
+    """
     payload = bytes(payload)
     _need(payload, 1, "motor notification")
     if payload[0] not in (0x83, 0x84):
@@ -207,9 +210,9 @@ def decode_move_to(payload: Union[bytes, bytearray]) -> dict:
     _need(payload, 13, "move_to command")
     (_, request_id, timeout_s, move_type, max_speed, speed_change, _, x, y,
      angle_field) = struct.unpack_from("<BBBBBBBHHH", payload)
-    return dict(request_id=request_id, timeout_s=timeout_s, move_type=move_type,
-                max_speed=max_speed, speed_change=speed_change, x=x, y=y,
-                angle_deg=angle_field & 0x1FFF, rotation=angle_field >> 13)
+    return {"request_id": request_id, "timeout_s": timeout_s, "move_type": move_type,
+            "max_speed": max_speed, "speed_change": speed_change, "x": x, "y": y,
+            "angle_deg": angle_field & 0x1FFF, "rotation": angle_field >> 13}
 
 
 def decode_motor_command(payload: Union[bytes, bytearray]) -> dict:
@@ -225,8 +228,8 @@ def decode_motor_command(payload: Union[bytes, bytearray]) -> dict:
             raise CodecError(f"motor direction {direction} is neither 1 nor 2")
         return speed if direction == 1 else -speed
 
-    out = dict(left=signed(payload[2], payload[3]), right=signed(payload[5], payload[6]),
-               duration_ms=None)
+    out = {"left": signed(payload[2], payload[3]), "right": signed(payload[5], payload[6]),
+           "duration_ms": None}
     if kind == 0x02:
         _need(payload, 8, "timed motor command")
         out["duration_ms"] = payload[7] * 10

@@ -67,6 +67,7 @@ class DriverConfig:
 @dataclass(frozen=True)
 class Pose:
     """World-frame pose (m, m, rad); valid False when the cube lost the mat or went silent."""
+
     x: float = 0.0
     y: float = 0.0
     heading: float = 0.0

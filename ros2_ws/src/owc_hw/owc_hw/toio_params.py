@@ -10,7 +10,7 @@ from typing import List, Optional
 
 from owc_common.node_params import ParamError, check_choice, check_range
 
-from .mat_frame import TOIO_UNITS_PER_METRE, MatFrame
+from .mat_frame import MatFrame, TOIO_UNITS_PER_METRE
 from .toio_driver import DriverConfig
 from .tuning import TuningConfig
 

@@ -32,7 +32,8 @@ from .transceiver_core import Tdma, TransceiverCore, TransceiverParams
 
 def make_link(p: TransceiverParams, slot: int, log=None) -> Link:
     """The physical layer the parameters name (the factory lives here, beside its one user,
-    so that owc_hw.phy and transceiver_core never import each other)."""
+    so that owc_hw.phy and transceiver_core never import each other).
+    """
     if p.link == "sim":
         return SimLink()
     return SerialLink(p.serial_port, slot, p.n_slots, p.slot_ms, log=log)

@@ -47,6 +47,7 @@ class TuningConfig:
 @dataclass(frozen=True)
 class TuningAction:
     """What the caller must do now: turn to `turn_to` (rad, world), or stop, or nothing."""
+
     turn_to: Optional[float] = None
     stop: bool = False
 

@@ -56,6 +56,7 @@ def placements(cfg: EnvConfig, n: int, seed: int) -> List[Placement]:
 @dataclass
 class State:
     """What the sim node publishes for one tick."""
+
     tick: int
     episode: int
     step: int
@@ -122,7 +123,8 @@ class SimTwin:
     # -- commands and stepping ------------------------------------------------------------
     def command(self, robot: int, tick: int, theta: float, distance: float, stop: bool) -> bool:
         """Lockstep: record robot's command for the current tick; False (ignored) for another
-        tick or a non-finite value. A stop holds at once, whatever its tick."""
+        tick or a non-finite value. A stop holds at once, whatever its tick.
+        """
         if not 0 <= robot < self.n:
             return False
         if stop:
@@ -153,7 +155,8 @@ class SimTwin:
 
     def stop(self, robot: int, why: str) -> bool:
         """Stop robot (stays put, not waited for) until its next command; True if it was
-        active. why: "stop" (its command), "liveliness" (its policy is gone), "silent"."""
+        active. why: "stop" (its command), "liveliness" (its policy is gone), "silent".
+        """
         was = robot in self.active
         self.active.discard(robot)
         self.commands.pop(robot, None)
@@ -165,7 +168,8 @@ class SimTwin:
         """Lockstep, called periodically while the current tick waits. beacons: robots whose
         light of this tick is in, or None once its optical round went out. Returns
         ("resend", []) at start-up (republish the tick: discovery), ("drop", robots) when
-        those stayed silent for cmd_timeout_s (now stopped), else ("wait", [])."""
+        those stayed silent for cmd_timeout_s (now stopped), else ("wait", []).
+        """
         waited = self.clock() - self.published_at
         if self.started and waited > self.timeouts.cmd_timeout_s:
             silent = sorted(self.active - beacons) if beacons is not None else self.missing()
@@ -180,7 +184,8 @@ class SimTwin:
 
     def realtime_silent(self) -> List[int]:
         """Realtime: robots without a command for realtime_silent_s, now counted as stopped
-        (each step applies only the commands that came since the last one anyway)."""
+        (each step applies only the commands that came since the last one anyway).
+        """
         now, limit = self.clock(), self.timeouts.realtime_silent_s
         quiet = sorted(r for r in self.active
                        if now - self.last_command.get(r, now) > limit)
@@ -234,6 +239,7 @@ def tick_of(sec: int, nanosec: int, dt: float) -> int:
 @dataclass
 class Light:
     """Chips on the channel: a transmitter's slot (light_out) or what a receiver saw (light_in)."""
+
     robot: int
     slot: int
     chips: np.ndarray          # uint8 0/1

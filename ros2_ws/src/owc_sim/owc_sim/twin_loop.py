@@ -39,7 +39,9 @@ Stamp = Tuple[int, int]        # (sec, nanosec) of a message header
 class Publish:
     """Publish this state (/clock, episode, owc/links, poses, camera images). repeat: the
     same tick again (a start-up resend): it opens no new optical round and is not counted in
-    the episode's coverage curve."""
+    the episode's coverage curve.
+    """
+
     state: State
     repeat: bool = False
 
@@ -47,12 +49,14 @@ class Publish:
 @dataclass
 class Round:
     """Send these lights on each receiver's owc/light_in: receiver -> its lights, slot order."""
+
     lights: Dict[int, List[Light]]
 
 
 @dataclass
 class Summary:
     """One finished episode: a JSON line of the node's summary file."""
+
     record: Dict[str, Any]
 
 
@@ -64,7 +68,9 @@ class Out:
     """What the node does after one input: write ``log`` (level "info" | "warn", text),
     publish diagnostics now if ``diagnostics`` (the stopped set changed: who watches must see
     it at once), carry out ``actions`` in order, then exit 0 if ``finished`` (the last of
-    ``episodes`` episodes is done)."""
+    ``episodes`` episodes is done).
+    """
+
     actions: List[Action] = field(default_factory=list)
     log: List[Tuple[str, str]] = field(default_factory=list)
     diagnostics: bool = False
@@ -112,7 +118,8 @@ class TwinLoop:
     def command(self, robot: int, stamp: Stamp, theta: float, distance: float,
                 stop: bool) -> Out:
         """A checked ``robotK/cmd``: lockstep records it for the tick of its stamp (another
-        tick is ignored, a stop holds whatever its tick), realtime for the next step."""
+        tick is ignored, a stop holds whatever its tick), realtime for the next step.
+        """
         out = Out()
         if self.finished:
             return out
@@ -187,7 +194,8 @@ class TwinLoop:
                       landmark_pos: Optional[np.ndarray] = None) -> Placement:
         """The placement a ``reset_world`` request asks for (checked by the node): seed >= 0 a
         random one of that seed, else the next episode's; any of the arrays given replaces
-        its part ([A, 2] m, [A] rad, [E - A, 2] m)."""
+        its part ([A, 2] m, [A] rad, [E - A, 2] m).
+        """
         tw = self.twin
         pl = tw.random_placement(seed) if seed >= 0 else tw.placement(tw.episode + 1)
         parts = {"agent_pos": robot_pos, "agent_dir": robot_dir, "landmark_pos": landmark_pos}

@@ -49,7 +49,8 @@ class Beacon:
 
 def _uint(value: int, name: str, hi: int) -> int:
     """An integer field in 0..hi: ints and numpy integers; not bool, float (even 2.0) or str,
-    which would mean the caller mixed up its fields."""
+    which would mean the caller mixed up its fields.
+    """
     try:
         v = operator.index(value)
     except TypeError:

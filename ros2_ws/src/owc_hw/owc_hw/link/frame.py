@@ -36,7 +36,9 @@ _MASK32 = 0xFFFFFFFF
 
 
 def frame_bytes(payload: bytes | bytearray | memoryview) -> bytes:
-    """The whole frame for `payload` (before Manchester); ValueError if the length is out of range."""
+    """The whole frame for `payload` (before Manchester); ValueError if the length is out of
+    range.
+    """
     payload = bytes(payload)
     if not 1 <= len(payload) <= MAX_PAYLOAD:
         raise ValueError(f"payload length {len(payload)} outside 1..{MAX_PAYLOAD}")

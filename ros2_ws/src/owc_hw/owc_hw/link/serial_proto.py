@@ -90,7 +90,8 @@ class CobsError(ValueError):
 class PacketError(ValueError):
     """A delimited frame that is not a valid v2 packet; ``kind`` says which check refused it:
     "cobs", "version" (another protocol version, or no version byte), "length", "crc";
-    ``version`` is the other protocol version when one was recognised (1 for a v1 packet)."""
+    ``version`` is the other protocol version when one was recognised (1 for a v1 packet).
+    """
 
     def __init__(self, kind: str, message: str, version: int | None = None) -> None:
         super().__init__(message)
@@ -270,7 +271,7 @@ def parse_rx_frame(pkt: Packet) -> RxFrame:
     if pkt.type != PacketType.RX_FRAME or len(pkt.body) <= _RX_HDR.size:
         raise ValueError(f"not an RX_FRAME packet with a payload: type 0x{pkt.type:02x}, "
                          f"{len(pkt.body)} body bytes")
-    return RxFrame(*_RX_HDR.unpack_from(pkt.body), payload=pkt.body[_RX_HDR.size :])
+    return RxFrame(*_RX_HDR.unpack_from(pkt.body), payload=pkt.body[_RX_HDR.size:])
 
 
 @dataclass(frozen=True)
@@ -361,7 +362,7 @@ class McuLink:
         while time.monotonic() < deadline:
             for i, pkt in enumerate(pkts := self.poll()):
                 if pkt.type == ptype:
-                    others += pkts[i + 1 :]  # keep what came after it
+                    others += pkts[i + 1:]  # keep what came after it
                     return pkt, others
                 others.append(pkt)
         return None, others

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Optional, Tuple, Union
 
 import torch
+
 from owc_common.safe_torch import TorchFileError, load_data
 
 from .config import ARCH_FIELDS, TrainConfig
@@ -127,7 +128,8 @@ def load(path: Union[str, Path], expected_cfg: Optional[TrainConfig] = None,
 
 def load_policy(path: Union[str, Path], expected_spec: Optional[EnvSpec] = None) -> Policy:
     """The acting policy of a checkpoint (directory or .pt file), rebuilt from its config.
-    ``policy.act(obs, deterministic=True)`` -> action [B, A, 2] (theta abs rad, s m)."""
+    ``policy.act(obs, deterministic=True)`` -> action [B, A, 2] (theta abs rad, s m).
+    """
     return load(path, expected_spec=expected_spec)[2]
 
 

@@ -15,7 +15,8 @@ from typing import Dict, Iterator, Optional
 def field_docs(cls) -> Dict[str, str]:
     """Docstrings written under each field (string statements after an annotated assignment),
     inherited fields' from the base class that declares them (TrainConfig's world fields are
-    owc_common.world.World's)."""
+    owc_common.world.World's).
+    """
     out: Dict[str, str] = {}
     for klass in reversed(cls.__mro__[:-1]):  # bases first, object left out
         out.update(_own_field_docs(klass))
@@ -61,7 +62,7 @@ def parse(cls, argv=None, description: Optional[str] = None, extra=None):
                            help=docs.get(f.name, "").replace("%", "%%"))
         else:
             p.add_argument(flag, type=kind, default=default,
-                          help=docs.get(f.name, "").replace("%", "%%"))
+                           help=docs.get(f.name, "").replace("%", "%%"))
     if extra:
         extra(p)
     ns = p.parse_args(argv)
@@ -79,7 +80,8 @@ def parse(cls, argv=None, description: Optional[str] = None, extra=None):
 def user_errors(prog: str, *kinds: type) -> Iterator[None]:
     """Errors the user can fix become one line ``prog: error: ...`` and exit 2, as argparse
     does for a bad flag: the exception types in ``kinds`` (a bad checkpoint: CheckpointError)
-    and OSError (a path that cannot be read or written). Bugs keep their traceback."""
+    and OSError (a path that cannot be read or written). Bugs keep their traceback.
+    """
     try:
         yield
     except OSError as e:  # an unwritable --out, a missing input file

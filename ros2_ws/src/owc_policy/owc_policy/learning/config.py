@@ -25,6 +25,7 @@ ALGOS = ("maddpg", "ddpg", "rmaddpg", "marl_trans")
 METHODS = ("vc", "base")
 CRITIC_INPUTS = ("state", "features")
 G_LABELS = ("difference", "team", "matching")
+VC_AIMS = ("view", "entity")  # where the search turns (vc.search)
 
 
 @dataclass
@@ -219,6 +220,12 @@ class TrainConfig(World):
     g_probe: float = 0.02
     """m: the probe step of ``g_label = "matching"`` (small: the label is the sign of a
     directional derivative, so it does not depend on the step length the actor chose)."""
+    vc_aim: str = "view"
+    """Where the search turns once g has picked the best predicted view (vc.search): ``view``
+    = the middle of the arc of candidates predicting that view (as Algorithm 2 reads: the
+    best candidate); ``entity`` = the middle of the arc where f sees the entity of that view
+    that g credits most (vc.entity_aim), i.e. facing it. Acting only: it changes no network
+    and applies to any vc checkpoint (``evaluate --vc-aim``)."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
@@ -273,7 +280,7 @@ class TrainConfig(World):
     def __post_init__(self) -> None:
         for name, allowed in (("task", TASKS), ("algo", ALGOS), ("comm", COMMS),
                               ("method", METHODS), ("critic_input", CRITIC_INPUTS),
-                              ("g_label", G_LABELS)):
+                              ("g_label", G_LABELS), ("vc_aim", VC_AIMS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"--{name.replace('_', '-')}={getattr(self, name)!r}: allowed "
                                  f"{', '.join(allowed)}")
@@ -311,7 +318,8 @@ class TrainConfig(World):
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
         """From a checkpoint's JSON; a field added since it was written takes the value that
-        reproduces it (ADDED_LATER), not today's default."""
+        reproduces it (ADDED_LATER), not today's default.
+        """
         return strict_from_dict(cls, {**ADDED_LATER, **d})
 
 

@@ -28,13 +28,14 @@ import torch
 from tqdm import tqdm
 
 from .checkpoint import CheckpointError, load
-from .config import COMMS, TrainConfig
+from .config import COMMS, VC_AIMS, TrainConfig
 from .policy import Policy
 
 
 def env_config(cfg: TrainConfig, batch_size: int, seed: int, comm: Optional[str] = None):
     """The env of training and evaluation. Its scans are uint8 (a quarter of the bytes the
-    simulator writes; features.scan_input turns them into the same floats)."""
+    simulator writes; features.scan_input turns them into the same floats).
+    """
     from owc_common.world import world_values
     from owc_sim.core import EnvConfig
     world = {**world_values(cfg), "comm": comm or cfg.comm}
@@ -91,6 +92,7 @@ def evaluate(policy: Policy, cfg: TrainConfig, episodes: int = 10_000, batch_siz
     ci = 1.96 * float(s.std(unbiased=True)) / math.sqrt(len(s)) if len(s) > 1 else float("nan")
     return {"task": cfg.task, "algo": cfg.algo, "comm": comm or cfg.comm,
             "method": cfg.method, "adv_method": cfg.adv_method or cfg.method,
+            "vc_aim": cfg.vc_aim,
             "episodes": int(len(s)), "success_rate": 100 * mean, "ci95": 100 * ci,
             "mean_reward": float(torch.cat(rew).mean()),
             "arrival_10": 100 * float(torch.cat(arr10).mean()),
@@ -118,6 +120,8 @@ class EvalArgs:
     """Env seed of the evaluation (differs from training seeds)."""
     comm: Optional[str] = None
     """Override the checkpoint's comm mode (full | owc | none)."""
+    vc_aim: Optional[str] = None
+    """Override where the vc search turns (view | entity; TrainConfig.vc_aim): acting only."""
     progress: bool = True
     """tqdm progress bar."""
     out: Optional[str] = None
@@ -133,6 +137,8 @@ class EvalArgs:
                 raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be an integer >= 1")
         if self.comm is not None and self.comm not in COMMS:
             raise ValueError(f"--comm={self.comm!r}: must be one of {', '.join(COMMS)}")
+        if self.vc_aim is not None and self.vc_aim not in VC_AIMS:
+            raise ValueError(f"--vc-aim={self.vc_aim!r}: must be one of {', '.join(VC_AIMS)}")
 
 
 def check_writable(path: str) -> None:
@@ -151,6 +157,8 @@ def main(argv=None) -> dict:
     torch.set_num_threads(1)
     with user_errors("evaluate", CheckpointError):
         cfg, _, policy, _ = load(args.checkpoint)
+        if args.vc_aim is not None:  # the policy reads it from its config at every act
+            cfg.vc_aim = policy.cfg.vc_aim = args.vc_aim
         if args.out:  # refuse an unwritable --out before the (long) evaluation, not after;
             check_writable(args.out)  # nothing is created: a file here means "done" to a grid
         res = evaluate(policy, cfg, args.episodes, args.batch_size, args.seed, args.comm,

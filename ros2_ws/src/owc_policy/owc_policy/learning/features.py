@@ -24,6 +24,7 @@ import torch
 @dataclass
 class EnvSpec:
     """What the learner needs to know about an env; stored in checkpoints."""
+
     n_agents: int              # A, all agents (good first, then adversaries)
     n_entities: int            # M
     history: int               # T
@@ -73,7 +74,8 @@ class EnvSpec:
 def scan_float(scans: torch.Tensor) -> torch.Tensor:
     """Scans as float RGB in [0, 1]: uint8 ones (EnvConfig.scan_dtype = "uint8", the replay)
     divided by 255, which gives the env palette's float values bit for bit (each colour is
-    k/255 and both are the same float32 division); float ones as they are."""
+    k/255 and both are the same float32 division); float ones as they are.
+    """
     return scans.float() / 255.0 if scans.dtype == torch.uint8 else scans.float()
 
 
@@ -123,7 +125,8 @@ def entity_pixels(scans: torch.Tensor, palette: torch.Tensor, fov: float):
     """Each entity's pixels in scans [..., W, 3] (float in [0, 1] or uint8): (count [..., M],
     mean pixel angle [..., M] rad from the view direction, 0 where unseen). Pixel k looks
     along d + fov/2 - (k + 0.5) fov / W (ARCHITECTURE.md). Colours are compared as uint8
-    codes, as ``owc_sim.core.topology_from_scan`` does."""
+    codes, as ``owc_sim.core.topology_from_scan`` does.
+    """
     w = scans.shape[-2]
     if scans.dtype == torch.uint8:
         s8 = scans.to(torch.int64)
@@ -144,7 +147,8 @@ def scan_bearings(scans: torch.Tensor, palette: torch.Tensor, fov: float,
     """Where in its own scans each entity is: [B, A', T*M*3] = per history step and entity
     (seen, cos, sin of the mean pixel angle relative to that step's view direction); with
     ``with_width`` a 4th column, the entity's share of the scan's pixels (its apparent width,
-    which says how far it is): [B, A', T*M*4]."""
+    which says how far it is): [B, A', T*M*4].
+    """
     b, a = scans.shape[:2]
     n, ang = entity_pixels(scans, palette, fov)                          # [B, A, T, M]
     seen = (n > 0).float()

@@ -80,7 +80,8 @@ def record_step(learner, policy: Policy, obs, act_info: dict, reward, prev_rewar
     """Store one batched env step: the transition, and after an episode's last step (a
     time-limit truncation) the true next observation as a final row, with the policy's
     greedy choice at it for the critic target (replay.py). train.py's loop and the tests
-    record through this."""
+    record through this.
+    """
     learner.record(obs, act_info, reward, prev_reward, done, state)
     if bool(done.any()):
         _, fin = policy.act(next_obs, deterministic=True, return_info=True)
@@ -91,7 +92,8 @@ def record_step(learner, policy: Policy, obs, act_info: dict, reward, prev_rewar
 def matching_cost(agent_pos: torch.Tensor, landmark_pos: torch.Tensor) -> torch.Tensor:
     """The cost of the best one-to-one assignment of agents to landmarks (A == L): the sum of
     agent-landmark distances, minimised over the A! assignments. [..., A, 2], [..., L, 2] m
-    -> [...] m. Brute force over permutations: A! x A terms, fine up to A ~ 7."""
+    -> [...] m. Brute force over permutations: A! x A terms, fine up to A ~ 7.
+    """
     a = agent_pos.shape[-2]
     if landmark_pos.shape[-2] != a:
         raise ValueError(f"matching_cost needs as many landmarks as agents, got "
@@ -149,7 +151,6 @@ class FGTrainer:
             out[f"f_loss{ti}"], out[f"g_loss{ti}"] = lf.item(), lg.item()
         return out
 
-
     def reward_gain(self, buf: ReplayBuffer, row, env, nrow, r, pr):
         """(gain [N, A], known [N, A] bool): what eq. 5 compares with delta_r.
 
@@ -157,7 +158,8 @@ class FGTrainer:
         step). "difference" (simple_spread): R(P^{t+1}) - R(P^{t+1} with agent i still at
         its P^t), R = eq. 1 on the true positions of the replay's state rows: the change
         of the team reward that agent i's own move made (a difference reward, Wolpert and
-        Tumer 2002), so teammates' progress does not count as the agent's view's merit."""
+        Tumer 2002), so teammates' progress does not count as the agent's view's merit.
+        """
         if self.cfg.g_label == "team" or self.cfg.task != "simple_spread":
             gain = r - pr
             return gain, torch.isfinite(gain)
@@ -235,7 +237,8 @@ class OffPolicyLearner:
                final: bool = False) -> None:
         """One batched transition (or, final=True, the true next observation after an
         episode's last step: a next state only, see replay.py). state [B, S]: the true world
-        state of obs (BatchedEnv.state(); for the state critic)."""
+        state of obs (BatchedEnv.state(); for the state critic).
+        """
         _add_row(self.buffer, obs, act_info, reward, prev_reward, done, state, final,
                  rnn=act_info.get("rnn_in"))
 
@@ -266,7 +269,8 @@ class OffPolicyLearner:
         """[N, A*E*3]: every entity's position relative to each agent's position after its
         move (world frame, m) and that distance, from the true state and the world-frame
         displacements of ``act`` (TrainConfig.critic_geometry). Differentiable in s, so the
-        actor's gradient says directly how far to go."""
+        actor's gradient says directly how far to go.
+        """
         a = self.spec.n_agents
         pos = state_positions(state, self.spec.n_entities)              # [N, E, 2] m
         disp = act[..., 3:5] * self.policy.max_dist[:, None]            # [N, A, 2] m
@@ -285,7 +289,8 @@ class OffPolicyLearner:
 
     def _amp(self):
         """bf16 autocast for the encoder and actor passes (TrainConfig.amp_bf16); the critic,
-        the targets and the losses stay float32."""
+        the targets and the losses stay float32.
+        """
         return torch.autocast(self.policy.device.type, dtype=torch.bfloat16,
                               enabled=self.cfg.amp_bf16)
 
@@ -333,7 +338,8 @@ class OffPolicyLearner:
         """y [N, n] = r + gamma Q'(s', a') (n-step: G + gamma^k Q'(s_k, a_k)). No transition of
         these tasks is terminal: every episode ends by its time limit and its last step
         bootstraps from the true next observation (replay.py's final rows), so nothing is
-        masked here."""
+        masked here.
+        """
         team, tt = self.policy.teams[ti], self.target.teams[ti]
         sel, md = team.agents, self.policy.max_dist
         rnn2 = self._rnn(ti, bt["nrow"], bt["env"]) if team.lstm is not None else None
@@ -386,7 +392,8 @@ class OffPolicyLearner:
 
     def _actor_step(self, ti: int, team: TeamModel, x, bt: dict) -> float:
         """Deterministic policy gradient through the (just updated) critic. With the state
-        critic the features keep their graph, so this loss trains the encoder too."""
+        critic the features keep their graph, so this loss trains the encoder too.
+        """
         sel, md = team.agents, self.policy.max_dist
         xa = x if self.state_critic else x.detach()
         th_own, vd = bt["th"][:, sel], bt["vd"]
@@ -440,7 +447,8 @@ class PPOLearner:
     def record(self, obs, act_info, reward, prev_reward, done, state=None,
                final: bool = False) -> None:
         """A transition, or (final) the observation after the episode's time limit, whose
-        value V(s_T) bootstraps the last step (a truncation, not a terminal state)."""
+        value V(s_T) bootstraps the last step (a truncation, not a terminal state).
+        """
         _add_row(self.buffer, obs, act_info, reward, prev_reward, done, state, final,
                  u=act_info["u"], logp=act_info["logp"], value=act_info["value"])
         if final:

@@ -135,7 +135,8 @@ class FNetTheta(nn.Module):
         The bearing layer applied to the turned bearings (seen, cos(a - theta),
         sin(a - theta)) is linear in (cos theta, sin theta): W turned = W_seen seen
         + cos theta (W_c c + W_s s) + sin theta (W_c s - W_s c), so three [N, H] products
-        are computed once and each candidate costs two multiply-adds."""
+        are computed once and each candidate costs two multiply-adds.
+        """
         hist, bear = x[:, :-self.nb], x[:, -self.nb:].reshape(x.shape[0], -1, 3)
         seen, c, s = bear[..., 0], bear[..., 1], bear[..., 2]            # [N, T*M]
         w = self.bear.weight                                              # [H, T*M*3]
@@ -189,7 +190,8 @@ class GNet(nn.Module):
 class AttentionComm(nn.Module):
     """Multi-head attention of the agent (query: own features) over messages (key / value:
     one token per history step and sender: heard, relative pos, direction, topology row).
-    Own message is always present, so no row is fully masked."""
+    Own message is always present, so no row is fully masked.
+    """
 
     def __init__(self, query_dim: int, msg_dim: int, embed: int, heads: int) -> None:
         super().__init__()

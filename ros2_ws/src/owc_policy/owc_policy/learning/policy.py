@@ -122,7 +122,8 @@ class TeamModel(nn.Module):
     def actor_input(self, x: torch.Tensor, theta_rel: Optional[torch.Tensor],
                     valid: Optional[torch.Tensor] = None) -> torch.Tensor:
         """x [.., n, D] (+ cos, sin of theta_rel [.., n] for vc) (+ history validity
-        [.., T] of each env, TrainConfig.history_mask)."""
+        [.., T] of each env, TrainConfig.history_mask).
+        """
         parts = [x]
         if self.method == "vc":
             parts += [torch.cos(theta_rel)[..., None], torch.sin(theta_rel)[..., None]]
@@ -135,7 +136,8 @@ class TeamModel(nn.Module):
 
 def obs_to(obs, device: torch.device):
     """The observation (an Observation or the replay's namespace) with every tensor on
-    ``device``; the same object when it is there already (the CPU path copies nothing)."""
+    ``device``; the same object when it is there already (the CPU path copies nothing).
+    """
     fields = vars(obs)
     if all(not torch.is_tensor(v) or v.device == device for v in fields.values()):
         return obs
@@ -148,7 +150,8 @@ def obs_to(obs, device: torch.device):
 
 def history_valid(steps: torch.Tensor, history: int) -> torch.Tensor:
     """steps [B] since the episode's reset -> [B, T] float: 1 where the history slot (oldest
-    first) holds an observation of this episode, 0 where it is a copy of the reset frame."""
+    first) holds an observation of this episode, 0 where it is a copy of the reset frame.
+    """
     j = torch.arange(history, device=steps.device)
     return (steps[:, None] >= history - 1 - j).float()
 
@@ -159,7 +162,8 @@ def squash(u: torch.Tensor, method: str, max_dist: torch.Tensor,
     """Actor output u (linear, noise added; [-1, 1] is the used range) -> (theta_rel rad, s m).
     vc: u = (s,); base: u = (theta, s), theta_rel = wrap(pi u) (periodic, slope pi).
     straight_through: the clip passes its gradient as if it were the identity (values are
-    clipped all the same), so an output past an end still learns which way Q wants it."""
+    clipped all the same), so an output past an end still learns which way Q wants it.
+    """
     if method == "vc":
         s_unit = u[..., 0]
     else:
@@ -179,7 +183,8 @@ def critic_action(theta_rel: torch.Tensor, s: torch.Tensor, max_dist: torch.Tens
     state critic, which sees the world frame): [.., 5] = cos, sin of the absolute heading
     view_dir + theta_rel, s scaled to [-1, 1], and the displacement (s / S)(cos, sin): where
     the agent moves, in the frame of the positions the critic reads, so Q need not learn to
-    rotate the relative angle by the view direction."""
+    rotate the relative angle by the view direction.
+    """
     if view_dir is None:
         return torch.stack([torch.cos(theta_rel), torch.sin(theta_rel), 2 * s / max_dist - 1],
                            -1)
@@ -220,7 +225,8 @@ class Policy(nn.Module):
 
     def reset(self, env_mask: Optional[torch.Tensor] = None) -> None:
         """Clear recurrent state and step counts (all envs, or where env_mask [B] is True).
-        Call it at every episode start: the step count says which history slots are real."""
+        Call it at every episode start: the step count says which history slots are real.
+        """
         if env_mask is None:
             self.rnn = {}
             self.steps = None
@@ -257,7 +263,8 @@ class Policy(nn.Module):
     def g_input(self, state: torch.Tensor, comm: torch.Tensor, agents: Sequence[int],
                 scans: torch.Tensor) -> torch.Tensor:
         """g's history input [B, A', D_g] (+ own-scan bearings and widths, see
-        TrainConfig.g_scan_bearings)."""
+        TrainConfig.g_scan_bearings).
+        """
         hist_g = g_history(state, comm, agents, self.spec.history, self.spec.n_agents)
         if not self.cfg.g_scan_bearings:
             return hist_g
@@ -324,7 +331,8 @@ class Policy(nn.Module):
                 hist_g0 = torch.cat([st, cm], -1)
                 hist = self.f_input(hist_g0, obs.scans[:, sel]).reshape(b * len(sel), -1)
                 hist_g = self.g_input(st, cm, ag_idx, obs.scans[:, sel])
-                k_best = search(team.f, team.g, hist, hist_g.reshape(b * len(sel), -1))
+                k_best = search(team.f, team.g, hist, hist_g.reshape(b * len(sel), -1),
+                                aim=self.cfg.vc_aim)
                 k_best = k_best.reshape(b, len(sel))
                 bins_greedy[:, sel] = k_best
                 if not deterministic and vc_random_prob > 0:

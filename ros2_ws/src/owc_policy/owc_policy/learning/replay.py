@@ -84,7 +84,8 @@ class ReplayBuffer:
 
         G = sum_{j<k} gamma^j r_{row+j}; k = n, or fewer where the episode ends first (the
         next row is its final row) or the replay has no complete transition further on. The
-        caller bootstraps with gamma^k Q(row + k)."""
+        caller bootstraps with gamma^k Q(row + k).
+        """
         reward = self.data["reward"]
         oldest = (self.ptr - self.size) % self.rows
         g = reward[row, env].float().clone()

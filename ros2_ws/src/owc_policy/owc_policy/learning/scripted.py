@@ -86,7 +86,7 @@ class ScriptedSpread:
         wander = self.turns >= int(math.ceil(2 * math.pi / (self.fov * 0.95)))
         theta_rel = torch.where(has, tgt_bearing, search_turn)
         s = torch.where(has, s_go, torch.where(wander, torch.full_like(s_go, self.s_max),
-                                                torch.zeros_like(s_go)))
+                                               torch.zeros_like(s_go)))
         arrive = has & (tgt_dist <= self.s_max)
         # pushed off (a contact moved it): a free landmark close by in view -> go back onto it
         self.parked = self.parked & ~(has & (tgt_dist > 0.08) & (tgt_dist < 0.3))
@@ -103,4 +103,5 @@ def make_scripted(cfg, env) -> ScriptedSpread:
         raise ValueError(f"the scripted reference policy is for simple_spread, not {cfg.task!r}")
     from owc_sim.core.scenarios import SimpleSpread
     return ScriptedSpread(env.palette.tolist(), list(env.entity_names), env.n_agents,
-                          math.radians(cfg.fov_deg), float(env.max_distance[0]), SimpleSpread.landmark_size)
+                          math.radians(cfg.fov_deg), float(env.max_distance[0]),
+                          SimpleSpread.landmark_size)

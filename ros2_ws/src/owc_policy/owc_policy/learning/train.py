@@ -197,7 +197,8 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
 
 def resolve_device(name: str) -> torch.device:
     """TrainConfig.device -> torch.device; ValueError (one line for the CLI) when this machine
-    has no such device."""
+    has no such device.
+    """
     dev = torch.device(name)
     if dev.type == "cuda":
         if not torch.cuda.is_available():
@@ -228,7 +229,8 @@ def main(argv: Optional[List[str]] = None) -> Dict:
         resolve_device(cfg.device)
     except ValueError as e:
         fail("train", str(e))
-    with user_errors("train", ckpt.CheckpointError):  # a bad --resume checkpoint, an unwritable --runs-dir
+    # a bad --resume checkpoint, an unwritable --runs-dir
+    with user_errors("train", ckpt.CheckpointError):
         summary = train(cfg, resume=ns.resume, final_eval_episodes=ns.final_eval_episodes)
     print(json.dumps(summary, sort_keys=True))
     return summary

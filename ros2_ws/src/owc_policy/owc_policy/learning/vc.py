@@ -21,6 +21,7 @@ import math
 import torch
 import torch.nn.functional as F
 
+from .config import VC_AIMS
 from .networks import FNet, GNet
 
 TIE_EPS = 1e-6
@@ -41,7 +42,8 @@ def angle_to_bin(theta_rel: torch.Tensor, n_directions: int) -> torch.Tensor:
 def f_loss(f: FNet, hist: torch.Tensor, bins: torch.Tensor, s_next: torch.Tensor,
            mask: torch.Tensor) -> torch.Tensor:
     """Eq. 3: MSE between S^{t+1} and S-hat^{t+1} = sigmoid(f(hist, theta_taken)).
-    hist [N, D], bins [N] long, s_next [N, M] in {0, 1}, mask [N] bool."""
+    hist [N, D], bins [N] long, s_next [N, M] in {0, 1}, mask [N] bool.
+    """
     pred = torch.sigmoid(f.at(hist, bins))                             # [N, M]
     err = ((pred - s_next) ** 2).sum(-1)
     w = mask.float()
@@ -52,17 +54,25 @@ def g_loss(g: GNet, hist_g: torch.Tensor, s_next: torch.Tensor, y: torch.Tensor,
            mask: torch.Tensor) -> torch.Tensor:
     """Eq. 5: BCE of g(V with the own row replaced by S^{t+1}) against y = [dr exceeded].
     The true next self topology (binary) is used as S-hat here (teacher forcing); at execution
-    the binarised f prediction lives in the same {0, 1} domain."""
+    the binarised f prediction lives in the same {0, 1} domain.
+    """
     logit = g(hist_g, s_next)
     err = F.binary_cross_entropy_with_logits(logit, y.float(), reduction="none")
     w = mask.float()
     return (err * w).sum() / w.sum().clamp_min(1.0)
 
 
+AIMS = VC_AIMS  # TrainConfig.vc_aim
+
+
 @torch.no_grad()
-def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_scores=False):
+def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_scores=False,
+           aim: str = "view"):
     """Algorithm 2 for N agents: hist / hist_g [N, D] -> best candidate index [N] (long).
-    With return_scores also the per-candidate g probabilities [N, N_D]."""
+    With return_scores also the per-candidate g probabilities [N, N_D]. ``aim``: "view" = the
+    middle of the best view's arc (``arc_centre``); "entity" = the middle of the arc where f
+    sees the entity of that view which g credits most (``entity_aim``).
+    """
     n = hist.shape[0]
     p = torch.sigmoid(f(hist))                                         # [N, K, M]
     k, m = p.shape[1], p.shape[2]
@@ -80,13 +90,45 @@ def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_sc
     q_u = torch.sigmoid(g.from_first(first[rows], pat))                # [U]
     q = q_u[inv].reshape(n, k)
     best = arc_centre(q)
+    if aim == "entity":
+        best = entity_aim(g, first, p, best)
+    elif aim != "view":
+        raise ValueError(f"search: aim {aim!r}: allowed {', '.join(AIMS)}")
     return (best, q) if return_scores else best
+
+
+def entity_aim(g: GNet, first: torch.Tensor, p: torch.Tensor, best: torch.Tensor):
+    """Turn to the entity that makes the best view best, not to the middle of that view.
+
+    The best view's candidates form an arc cut short wherever another entity enters or
+    leaves the FOV, so its middle can be tens of degrees off the entity g wants in view.
+    Here: e* = the entity of the best predicted view S* whose removal lowers g the most,
+    and the candidate nearest the middle of the arc where f predicts e* visible (an arc one
+    FOV wide centred on e*'s bearing). Falls back to ``best`` where S* is empty, no entity
+    raises g, or f sees e* at every candidate or none. first [N, H] (g.first_hist),
+    p [N, K, M] f's probabilities, best [N] -> [N] long.
+    """
+    n, k, m = p.shape
+    rows = torch.arange(n, device=p.device)
+    s_best = (p[rows, best] > 0.5).float()                             # [N, M]
+    q_best = g.from_first(first, s_best)                               # [N] logit
+    without = s_best[:, None, :].repeat(1, m, 1)                       # [N, M(e), M]
+    eye = torch.arange(m, device=p.device)
+    without[:, eye, eye] = 0.0
+    q_wo = g.from_first(first[:, None].expand(n, m, first.shape[-1]).reshape(n * m, -1),
+                        without.reshape(n * m, m)).reshape(n, m)
+    credit = torch.where(s_best > 0, q_best[:, None] - q_wo, torch.full_like(q_wo, -1e9))
+    e = credit.argmax(1)                                               # [N]
+    arc = p[rows, :, e] > 0.5                                          # [N, K]
+    ok = (credit.max(1).values > 0) & arc.any(1) & ~arc.all(1)
+    return torch.where(ok, arc_centre(arc.float()), best)
 
 
 def arc_centre(q: torch.Tensor) -> torch.Tensor:
     """Index of the highest score; among equal best scores (candidates whose predicted view is
     the same, an arc of about one FOV around the entity that makes it best) the candidate
-    nearest the circular mean of that set, i.e. facing the middle of the arc. q [N, K]."""
+    nearest the circular mean of that set, i.e. facing the middle of the arc. q [N, K].
+    """
     n, k = q.shape
     ang = candidate_angles(k, q.device)
     mask = q >= q.max(1, keepdim=True).values - TIE_EPS

@@ -1,0 +1,144 @@
+"""Where the vc direction search loses: the same trained actor, three ways to pick theta.
+
+    .venv/bin/python benchmarks/search_diagnostics.py --checkpoint runs/NAME/checkpoint
+
+For a simple_spread vc checkpoint, over ``--episodes`` deterministic episodes, the actor's
+step length s is kept and theta comes from
+- ``search``: Algorithm 2 as shipped (f predicts the view of each of the 36 candidates, g
+  scores it),
+- ``true_view``: g scores the *true* next topology of each candidate (an entity is in view
+  when its disc overlaps the FOV; occlusion ignored): what a perfect f would give,
+- ``oracle``: the candidate nearest the bearing of the agent's landmark in the best
+  one-to-one assignment of agents to landmarks (privileged: an upper bound for the search).
+Beside each: the success (0.1 m at step 20), and over agent-steps more than 0.1 m from the
+assigned landmark, how often that landmark is in the chosen view and the median angle
+between the chosen direction and its bearing. Privileged positions come from the env; the
+policy sees only what it always sees. Last stdout line: one JSON object.
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+for pkg in ("owc_common", "owc_sim", "owc_policy"):
+    sys.path.insert(0, str(REPO / "ros2_ws" / "src" / pkg))
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import torch  # noqa: E402
+
+sys.path.insert(0, str(REPO / "benchmarks"))
+from machine import machine_info, machine_line  # noqa: E402
+
+MODES = ("search", "true_view", "oracle")
+
+
+def assigned_bearing(pos: torch.Tensor, a: int):
+    """(bearing [B, A] rad, distance [B, A] m, landmark index [B, A]) of each agent's landmark
+    in the best one-to-one assignment (agents first in pos [B, E, 2])."""
+    perms = torch.tensor(list(itertools.permutations(range(a))))       # [P, A]
+    d = torch.cdist(pos[:, :a], pos[:, a:2 * a])                        # [B, A, L]
+    cost = d[:, torch.arange(a)[None], perms].sum(-1)                   # [B, P]
+    lm = perms[cost.argmin(1)]                                          # [B, A]
+    vec = pos[:, a:][torch.arange(pos.shape[0])[:, None], lm] - pos[:, :a]
+    return torch.atan2(vec[..., 1], vec[..., 0]), vec.norm(dim=-1), lm
+
+
+def true_views(pos, radius, view_dir, angles, fov, a):
+    """[B, A, K, E] 1 where entity e's disc overlaps agent i's FOV at candidate k."""
+    vec = pos[:, None] - pos[:, :a, None]                               # [B, A, E, 2]
+    d = vec.norm(dim=-1).clamp_min(1e-6)
+    half = torch.asin((radius[None, None] / d).clamp(max=1.0))          # [B, A, E] rad
+    bear = torch.atan2(vec[..., 1], vec[..., 0])
+    th = view_dir[..., None] + angles                                   # [B, A, K]
+    err = torch.remainder(bear[:, :, None] - th[..., None] + math.pi, 2 * math.pi) - math.pi
+    vis = (err.abs() < fov / 2 + half[:, :, None]).float()
+    idx = torch.arange(a)
+    vis[:, idx, :, idx] = 0.0                                           # not itself
+    return vis
+
+
+@torch.no_grad()
+def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
+    from owc_policy.learning import policy as policy_mod
+    from owc_policy.learning.evaluate import env_config
+    from owc_policy.learning.vc import angle_to_bin, arc_centre, candidate_angles
+    from owc_sim.core import make_env
+    env = make_env(env_config(cfg, episodes, seed))
+    a, fov = env.n_agents, math.radians(cfg.fov_deg)
+    radius = torch.as_tensor(env.world.radius, dtype=torch.float32)
+    angles = candidate_angles(cfg.n_directions)
+    chosen = {}
+
+    def override(f, g, hist, hist_g, return_scores=False):
+        if mode == "oracle":
+            return chosen["bins"].reshape(-1)
+        s = chosen["views"].reshape(hist.shape[0], angles.numel(), -1)  # [N, K, M]
+        n, k, m = s.shape
+        q = g(hist_g[:, None].expand(n, k, hist_g.shape[-1]).reshape(n * k, -1),
+              s.reshape(n * k, m))
+        return arc_centre(torch.sigmoid(q).reshape(n, k))
+
+    saved = policy_mod.search
+    if mode != "search":
+        policy_mod.search = override
+    try:
+        obs = env.reset()
+        policy.reset()
+        far = in_view = 0
+        errors = []
+        for _ in range(cfg.max_steps):
+            pos = env.world.pos
+            bear, dist, _ = assigned_bearing(pos, a)
+            rel = torch.remainder(bear - obs.view_dir + math.pi, 2 * math.pi) - math.pi
+            chosen["bins"] = angle_to_bin(rel, cfg.n_directions)
+            chosen["views"] = true_views(pos, radius, obs.view_dir, angles, fov, a)
+            act = policy.act(obs, deterministic=True)
+            err = (torch.remainder(bear - act[..., 0] + math.pi, 2 * math.pi) - math.pi).abs()
+            sel = dist > env.cfg.cover_threshold
+            half = torch.asin((radius[a] / dist.clamp_min(1e-6)).clamp(max=1.0))
+            far += int(sel.sum())
+            in_view += int((sel & (err < fov / 2 + half)).sum())
+            errors.append(err[sel])
+            obs, _, _, info = env.step(act)
+    finally:
+        policy_mod.search = saved
+    e = torch.cat(errors) * 180 / math.pi
+    return {"success": round(100 * float(info["success"].mean()), 1),
+            "landmark_in_view": round(100 * in_view / max(far, 1), 1),
+            "median_error_deg": round(float(e.median()), 1) if e.numel() else None}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--episodes", type=int, default=2000)
+    p.add_argument("--seed", type=int, default=777)
+    p.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES))
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    from owc_policy.learning.checkpoint import load
+    cfg, _, policy, _ = load(args.checkpoint)
+    if cfg.task != "simple_spread" or cfg.method != "vc":
+        p.error(f"{args.checkpoint}: a simple_spread vc checkpoint is needed, this one is "
+                f"{cfg.task} / {cfg.method}")
+    print(machine_line(1), flush=True)
+    out = {}
+    print(f"{'theta from':12s} {'success %':>9s} {'lm in view %':>12s} {'median err deg':>14s}")
+    for mode in args.modes:
+        out[mode] = run(policy, cfg, mode, args.episodes, args.seed)
+        r = out[mode]
+        print(f"{mode:12s} {r['success']:9.1f} {r['landmark_in_view']:12.1f} "
+              f"{r['median_error_deg']:14.1f}", flush=True)
+    print(json.dumps({"checkpoint": args.checkpoint, "episodes": args.episodes,
+                      "machine": machine_info(1), **out}, sort_keys=True))
+
+
+if __name__ == "__main__":
+    main()
