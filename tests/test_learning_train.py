@@ -144,3 +144,18 @@ def test_eval_can_aim_the_search_at_the_entity(tmp_path):
     assert eval_main(common + ["--vc-aim", "entity"])["vc_aim"] == "entity"
     with pytest.raises(SystemExit):
         eval_main(common + ["--vc-aim", "middle"])
+
+
+def test_export_can_set_the_search_aim_of_the_copy(tmp_path):
+    args = ["--steps", "160", "--num-envs", "8", "--learning-starts", "80", "--batch-size",
+            "32", "--mlp-hidden", "32", "--fg-hidden", "32", "--conv-filters", "8",
+            "--runs-dir", str(tmp_path), "--progress", "false", "--name", "vc",
+            "--final-eval-episodes", "0"]
+    train_main(args)
+    dst = ckpt.export(tmp_path / "vc" / "checkpoint", tmp_path / "ship", vc_aim="entity")
+    cfg, _, pol, blob = ckpt.load(dst)
+    assert cfg.vc_aim == "entity" == pol.cfg.vc_aim
+    assert blob["progress"]["vc_aim_trained"] == "view"
+    ref = ckpt.load(tmp_path / "vc" / "checkpoint")[2].state_dict()
+    kept = {k: v for k, v in pol.state_dict().items() if ".critic." not in k}  # policy-only
+    assert kept and all(torch.equal(v, ref[k]) for k, v in kept.items())  # same networks

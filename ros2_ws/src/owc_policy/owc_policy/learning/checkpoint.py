@@ -21,7 +21,7 @@ import torch
 
 from owc_common.safe_torch import TorchFileError, load_data
 
-from .config import ARCH_FIELDS, TrainConfig
+from .config import ARCH_FIELDS, VC_AIMS, TrainConfig
 from .features import EnvSpec
 from .policy import Policy
 
@@ -137,12 +137,20 @@ def config_fields() -> Tuple[str, ...]:
     return tuple(f.name for f in fields(TrainConfig))
 
 
-def export(src: Union[str, Path], dst: Union[str, Path], note: Optional[dict] = None) -> Path:
-    """Policy-only copy of a training checkpoint (what the ROS graph and the demo load)."""
+def export(src: Union[str, Path], dst: Union[str, Path], note: Optional[dict] = None,
+           vc_aim: Optional[str] = None) -> Path:
+    """Policy-only copy of a training checkpoint (what the ROS graph and the demo load).
+    ``vc_aim`` sets where the copy's vc search turns (TrainConfig.vc_aim, acting only; the
+    networks are unchanged), noted in its progress as ``vc_aim_trained``.
+    """
     cfg, spec, policy, blob = load(src)
     progress = {k: v for k, v in blob.get("progress", {}).items()
                 if isinstance(v, (int, float, str))}
     progress.update(note or {})
+    if vc_aim is not None and vc_aim != cfg.vc_aim:
+        progress["vc_aim_trained"] = cfg.vc_aim
+        cfg = TrainConfig.from_dict({**asdict(cfg), "vc_aim": vc_aim})  # validated
+        policy.cfg = cfg
     return save(dst, cfg, spec, policy, progress=progress, policy_only=True)
 
 
@@ -153,6 +161,8 @@ def main(argv=None) -> None:
     p.add_argument("cmd", choices=["export", "info"])
     p.add_argument("src")
     p.add_argument("dst", nargs="?")
+    p.add_argument("--vc-aim", default=None, choices=VC_AIMS, help="export: set where the copy's vc search "
+                   "turns (view | entity; acting only)")
     a = p.parse_args(argv)
     from .cli import user_errors  # cli is the CLI layer: imported here, not at the top
     with user_errors(p.prog, CheckpointError):
@@ -163,7 +173,7 @@ def _run(p, a) -> None:
     if a.cmd == "export":
         if not a.dst:
             p.error("export needs DST")
-        print(export(a.src, a.dst))
+        print(export(a.src, a.dst, vc_aim=a.vc_aim))
     else:
         blob = read(a.src)
         print(json.dumps({"format_version": blob["format_version"],
