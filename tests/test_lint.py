@@ -4,8 +4,6 @@ Each ament_python package has the standard test/test_flake8.py and test/test_pep
 `colcon test` runs); this module runs those very test functions, so the two never differ. The
 settings, and which rules are relaxed and why: ros2_ws/ament_lint.ini.
 """
-import configparser
-import contextlib
 import importlib.util
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -14,7 +12,6 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "ros2_ws" / "src"
-CONFIG = REPO / "ros2_ws" / "ament_lint.ini"
 PACKAGES = ("owc_common", "owc_sim", "owc_policy", "owc_hw", "owc_bringup")
 LINTERS = ("flake8", "pep257")
 
@@ -44,33 +41,3 @@ def test_every_python_package_has_the_lint_tests():
         for linter in LINTERS:
             assert (SRC / pkg / "test" / f"test_{linter}.py").is_file(), (pkg, linter)
             assert f"ament_{linter}" in test_deps, (pkg, linter)
-
-
-# owc_sim/core is being refactored (issue 11) and owc_sim's lint tests leave it out until its
-# style fixes land; linted here meanwhile, so what is left shows in every run. Once these pass
-# (XPASS), drop owc_sim's EXCLUDE and these two tests.
-CORE_XFAIL = pytest.mark.xfail(reason="issue 11: owc_sim/core's style fixes land with its "
-                                      "refactoring", strict=False)
-
-
-@pytest.mark.linter
-@CORE_XFAIL
-def test_owc_sim_core_flake8():
-    from ament_flake8.main import main_with_errors
-
-    with contextlib.chdir(SRC / "owc_sim"):
-        rc, errors = main_with_errors(argv=["--config", str(CONFIG), "owc_sim/core"])
-    assert rc == 0, "%d errors:\n" % len(errors) + "\n".join(errors)
-
-
-@pytest.mark.linter
-@CORE_XFAIL
-def test_owc_sim_core_pep257():
-    from ament_pep257.main import main
-
-    ours = configparser.ConfigParser(interpolation=None)
-    ours.read(CONFIG)
-    rc = main(argv=[str(SRC / "owc_sim" / "owc_sim" / "core"),
-                    "--add-ignore", *ours["pep257"]["add-ignore"].split(),
-                    "--add-select", *ours["pep257"]["add-select"].split()])
-    assert rc == 0

@@ -4,7 +4,7 @@ import math
 import pytest
 import torch
 
-from owc_sim.core import TASKS, EnvConfig, make_env
+from owc_sim.core import BACKENDS, TASKS, EnvConfig, kernels, make_env
 
 
 def _actions(env, steps, seed=3):
@@ -127,15 +127,11 @@ def test_unknown_option_raises():
         make_env(EnvConfig()).step(torch.zeros(1, 2, 2))
 
 
-@pytest.mark.parametrize("path", ["fused", "numba", "torch"])
-def test_reset_of_chosen_envs_leaves_the_others_alone(path):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_reset_of_chosen_envs_leaves_the_others_alone(backend):
     """Resetting env 0 must not nudge envs 1..3, even when they hold residual overlaps."""
     env = make_env(EnvConfig(task="simple_spread", batch_size=4, n_agents=3, comm="owc",
-                             seed=3))
-    if path != "fused":
-        env.fused = False
-    if path == "torch":
-        env.use_numba = env.world.use_numba = False
+                             seed=3), backend=_available(backend))
     env.reset()
     # Envs 1..3 hold overlapping agents (explicit placement does not separate them).
     env.reset_world_at([1, 2, 3], agent_pos=[[0.0, 0.0], [0.05, 0.0], [0.0, 0.05]])
@@ -144,3 +140,24 @@ def test_reset_of_chosen_envs_leaves_the_others_alone(path):
     after = env.world.pos
     assert torch.equal(after[1:], before[1:])
     assert not torch.equal(after[0], before[0])
+
+
+def _available(backend):
+    if backend == "numba" and not kernels.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    return backend
+
+
+def test_backend_is_chosen_once_and_a_new_name_raises(monkeypatch):
+    auto = make_env(EnvConfig())
+    assert auto.backend.name == ("numba" if kernels.HAVE_NUMBA else "torch")
+    assert make_env(EnvConfig(), backend="torch").backend.name == "torch"
+    allowed = r"is invalid: allowed one of \('auto', 'numba', 'torch'\)"
+    for bad in ("cuda_graph", "Torch", "", None):
+        with pytest.raises(ValueError, match=f"backend={bad!r} " + allowed):
+            make_env(EnvConfig(), backend=bad)
+    # numba asked for where it cannot run is an error, not a silent fallback to torch
+    monkeypatch.setattr(kernels, "HAVE_NUMBA", False)
+    with pytest.raises(ValueError, match="backend='numba' cannot run here"):
+        make_env(EnvConfig(), backend="numba")
+    assert make_env(EnvConfig()).backend.name == "torch"

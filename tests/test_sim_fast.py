@@ -1,14 +1,17 @@
-"""The fused numba path (core/fast.py: one kernel call per step / reset) against the unfused
-numba path (bit for bit) and the torch reference (within float tolerance), on random rollouts
-of every task and comm mode, with resets of chosen envs; split over threads it gives the same
-numbers; its ring-buffer history carries over block boundaries; its tensors stay fresh."""
+"""The numba backend (core/fast.py: one fused kernel call per step / reset) against the torch
+reference run with the kernels' camera, links and contacts (bit for bit) and against the plain
+torch reference (within float tolerance), on random rollouts of every task and comm mode, with
+resets of chosen envs; split over threads it gives the same numbers; its ring-buffer history
+carries over block boundaries; its tensors stay fresh."""
 import math
 
 import numba
+import numpy as np
 import pytest
 import torch
 
 from owc_sim.core import TASKS, EnvConfig, kernels, make_env, outputs
+from owc_sim.core.backend import TorchBackend
 
 pytestmark = pytest.mark.skipif(not kernels.HAVE_NUMBA, reason="numba not installed")
 
@@ -16,12 +19,61 @@ COMMS = [("owc", {}), ("full", {}), ("none", {}), ("owc", dict(owc_ber=0.002)),
          ("owc", dict(owc_max_range=0.8, rx_fov_deg=140.0)), ("owc", dict(scan_dtype="uint8"))]
 
 
-def _pair(task, comm, extra, batch, seed=2, **kw):
-    """(fused env, other env) with the same config and seed."""
-    cfg = dict(task=task, comm=comm, batch_size=batch, seed=seed, max_steps=6, **extra, **kw)
-    fused, other = make_env(EnvConfig(**cfg)), make_env(EnvConfig(**cfg))
-    assert fused.fused and fused.use_numba
-    return fused, other
+def _pair(task, comm, extra, batch, seed=2, other="numba", **kw):
+    """(numba env, other env) with the same config and seed; other: "numba", "torch" or
+    "stages" (the torch reference with the kernels' camera, links and contacts)."""
+    cfg = EnvConfig(task=task, comm=comm, batch_size=batch, seed=seed, max_steps=6, **extra,
+                    **kw)
+    fused = make_env(cfg)
+    assert fused.backend.name == "numba"
+    ref = make_env(cfg, backend="torch" if other == "stages" else other)
+    if other == "stages":
+        ref.backend = _NumbaStages(ref)
+    return fused, ref
+
+
+class _NumbaStages(TorchBackend):
+    """The torch reference (kinematics, rewards, frame, history in torch) with the numba
+    kernels' camera, OWC links and contacts in place of camera.py's and World's: the fused
+    kernels must reproduce it bit for bit, apart from the trig of a move (see below)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        w = env.world
+        args = (w.n_agents, w.radius.numpy(), w._pair.numpy())
+
+        def touching(pos):
+            contact = torch.empty(pos.shape[0], w.n_agents, w.n_entities, dtype=torch.bool)
+            kernels.overlap_kernel(pos.numpy(), *args, contact.numpy())
+            return contact
+
+        def resolve_contacts(pos):
+            pos = pos.clone()
+            kernels.contact_kernel(pos.numpy(), *args, w._push.numpy(), w.contact_iterations,
+                                   w.half_size)
+            return pos
+        w.touching, w.resolve_contacts = touching, resolve_contacts
+
+    def camera(self):
+        w, width = self.world, self.cfg.scan_width
+        hit = torch.empty(w.batch_size, w.n_agents, width, dtype=torch.long)
+        scan = torch.empty(w.batch_size, w.n_agents, width, 3, dtype=self.env.scan_dtype)
+        s_self = torch.empty(w.batch_size, w.n_agents, w.n_entities)
+        kernels.sense_kernel(w.agent_pos.numpy(), w.view_dir.numpy(), w.pos.numpy(),
+                             w.radius.numpy(), self.palette.numpy(), self.env.fov, width,
+                             hit.numpy(), scan.numpy(), s_self.numpy())
+        return hit, scan, s_self
+
+    def owc_links(self):
+        w, c = self.world, self.cfg
+        if c.comm != "owc" or c.owc_ber > 0.0:
+            return super().owc_links()
+        heard = torch.empty(w.batch_size, w.n_agents, w.n_agents, dtype=torch.bool)
+        rng2 = math.inf if c.owc_max_range is None else c.owc_max_range ** 2
+        kernels.owc_kernel(w.agent_pos.numpy(), w.view_dir.numpy(), w.pos.numpy(),
+                           w.radius.numpy(), self.env.can_comm.numpy(),
+                           math.cos(self.env.rx_fov / 2), rng2, heard.numpy())
+        return heard
 
 
 def _act(env, g):
@@ -50,8 +102,8 @@ def _resync(src, dst, obs):
     """Make dst's state and history src's (after a step whose motion used trig)."""
     for name in ("pos", "view_dir"):
         setattr(dst.world, name, getattr(src.world, name).clone())
-    dst.history.buf = {k: getattr(obs, k).clone()
-                       for k in ("scans", "topology", "heard", "comm_pos", "comm_dir")}
+    dst.backend.history.buf = {k: getattr(obs, k).clone()
+                               for k in ("scans", "topology", "heard", "comm_pos", "comm_dir")}
 
 
 @pytest.fixture(params=["blocks", "small_blocks"])
@@ -66,23 +118,19 @@ def block_size(request, monkeypatch):
 
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("comm, extra", COMMS)
-def test_fused_equals_unfused_numba_bit_for_bit(task, comm, extra, block_size):
-    # The unfused path moves with torch's sin/cos (SLEEF) and takes reward distances with
-    # torch.sqrt (not correctly rounded at vector width); the fused one uses libm sinf / cosf
-    # and IEEE sqrt: up to 1 ulp apart. Steps that only turn (s = 0) must agree bit for bit in
-    # observation, state, done and RNG use (rewards / float info to 1 ulp); steps that move
-    # agree to float rounding, then ref is resynced.
-    fused, ref = _pair(task, comm, extra, batch=3)
-    ref.fused = False
+def test_numba_backend_equals_reference_with_numba_stages_bit_for_bit(task, comm, extra,
+                                                                     block_size):
+    # The reference moves with torch's sin/cos (SLEEF) and takes reward distances with
+    # torch.sqrt (not correctly rounded at vector width); the fused kernels use libm sinf /
+    # cosf and IEEE sqrt: up to 1 ulp apart. Steps that only turn (s = 0) must agree bit for
+    # bit in observation, state, done and RNG use (rewards / float info to 1 ulp); steps that
+    # move agree to float rounding, then ref is resynced.
+    fused, ref = _pair(task, comm, extra, batch=3, other="stages")
     if block_size == "small_blocks":
-        assert fused._fast.pool.k == outputs.MIN_K < fused.cfg.max_steps
+        assert fused.backend.pool.k == outputs.MIN_K < fused.cfg.max_steps
     g = torch.Generator().manual_seed(7)
     _equal(fused.reset(), ref.reset(), "reset")
     for k in range(16):
-        if k == 6:  # hand over to the unfused path and back mid-episode
-            fused.fused = False
-        if k == 8:
-            fused.fused = True
         act = _act(fused, g)
         moves = k % 2 == 1
         if not moves:
@@ -112,10 +160,9 @@ def test_fused_equals_unfused_numba_bit_for_bit(task, comm, extra, block_size):
 
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("comm, extra", COMMS)
-def test_fused_reset_of_chosen_envs_equals_unfused(task, comm, extra):
+def test_numba_reset_of_chosen_envs_equals_reference_with_numba_stages(task, comm, extra):
     # No trig in placement: equal bit for bit at any B (same draws, same contact passes).
-    fused, ref = _pair(task, comm, extra, batch=9, seed=5)
-    ref.fused = False
+    fused, ref = _pair(task, comm, extra, batch=9, seed=5, other="stages")
     _equal(fused.reset(), ref.reset(), "reset")
     _same_state(fused, ref, "reset")
     for idx in ([3], [0, 8, 4], torch.tensor([2, 2]), []):
@@ -125,18 +172,17 @@ def test_fused_reset_of_chosen_envs_equals_unfused(task, comm, extra):
 
 @pytest.mark.parametrize("task", TASKS)
 def test_uint8_scans_are_the_float_scans_on_every_path(task, block_size):
-    # EnvConfig.scan_dtype = "uint8" (training's env): the same colours as 0..255 on the fused,
-    # parallel, unfused and torch paths (uint8 / 255 is the float scan bit for bit), every
-    # other field unchanged.
+    # EnvConfig.scan_dtype = "uint8" (training's env): the same colours as 0..255 on the numba
+    # backend (serial and parallel) and the torch reference (uint8 / 255 is the float scan bit
+    # for bit), every other field unchanged.
     g = torch.Generator().manual_seed(3)
-    for path in ("fused", "parallel", "unfused", "torch"):
+    for path in ("numba", "parallel", "torch"):
         cfg = dict(task=task, batch_size=40, seed=4, max_steps=6)
-        f32, u8 = make_env(EnvConfig(**cfg)), make_env(EnvConfig(**cfg, scan_dtype="uint8"))
+        backend = "torch" if path == "torch" else "numba"
+        f32 = make_env(EnvConfig(**cfg), backend=backend)
+        u8 = make_env(EnvConfig(**cfg, scan_dtype="uint8"), backend=backend)
         for e in (f32, u8):
             e.parallel = path == "parallel"
-            e.fused = path in ("fused", "parallel")
-            if path == "torch":
-                e.use_numba = e.world.use_numba = False
         outs = [f32.reset(), u8.reset()]
         for k in range(14):
             o32, o8 = outs
@@ -153,9 +199,8 @@ def test_uint8_scans_are_the_float_scans_on_every_path(task, block_size):
 
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("comm, extra", COMMS[:3])
-def test_fused_matches_torch_reference(task, comm, extra):
-    fused, ref = _pair(task, comm, extra, batch=16)
-    ref.use_numba = ref.world.use_numba = False
+def test_numba_backend_matches_torch_reference(task, comm, extra):
+    fused, ref = _pair(task, comm, extra, batch=16, other="torch")
     g = torch.Generator().manual_seed(11)
     o1, o2 = fused.reset(), ref.reset()
     ref.world.pos, ref.world.view_dir = fused.world.pos.clone(), fused.world.view_dir.clone()
@@ -222,7 +267,7 @@ def test_parallel_is_the_default_from_parallel_min_batch():
     from owc_sim.core.env import PARALLEL_MIN_BATCH
     small = make_env(EnvConfig(batch_size=PARALLEL_MIN_BATCH - 1))
     big = make_env(EnvConfig(batch_size=PARALLEL_MIN_BATCH))
-    assert small.fused and big.fused and not small.parallel
+    assert small.backend.name == big.backend.name == "numba" and not small.parallel
     assert big.parallel == (kernels.num_threads() > 1)
 
 
@@ -239,7 +284,7 @@ def test_returned_tensors_are_never_overwritten(batch, parallel, block_size):
     # Kept results must keep their values while later steps write into ring buffers that
     # share their history slots, and while blocks are recycled (B = 700: few steps a block).
     env = make_env(EnvConfig(task="predator_prey", batch_size=batch, max_steps=5))
-    env.fused, env.parallel = True, parallel
+    env.parallel = parallel
     g = torch.Generator().manual_seed(0)
     kept = [_tensors(env.reset())]
     world_pos = env.world.pos
@@ -260,7 +305,7 @@ def test_returned_tensors_are_never_overwritten(batch, parallel, block_size):
         assert all(torch.equal(t, r) for t, r in zip(ts, ref))
 
 
-def test_world_state_writes_reach_the_fused_step():
+def test_world_state_writes_reach_the_numba_step():
     env = make_env(EnvConfig(task="simple_spread", batch_size=2))
     env.reset()
     env.world.pos[0, 0] = torch.tensor([0.5, 0.5])  # in place, as with a plain tensor
@@ -287,6 +332,68 @@ def test_output_blocks_are_recycled_when_nothing_holds_them(monkeypatch):
             kept = obs.scans  # one held observation keeps its block alive, and only it
         if bool(done.all()):
             env.reset()
-    assert env._fast.pool.k < 400 // 10
+    assert env.backend.pool.k < 400 // 10
     assert len(allocs) <= 4, len(allocs)
     assert kept is not None and kept.shape[2] == env.cfg.history
+
+
+@numba.njit
+def _bump_reward_envs(b0, b1, pos, contact, ever, kk, cover_threshold, collision_penalty,
+                      reward, success, metric, flag):
+    """_Bumps.reward / info as a kernel (kernels.REWARD_ARGS)."""
+    for b in range(b0, b1):
+        total = 0
+        for i in range(contact.shape[1]):
+            c = 0
+            for m in range(contact.shape[2]):
+                if contact[b, i, m]:
+                    c += 1
+            reward[kk, b, i] = -np.float32(c)
+            total += c
+        ever[b] = ever[b] or total > 0
+        success[kk, b] = np.float32(0.0) if ever[b] else np.float32(1.0)
+        metric[kk, b], flag[kk, b] = np.float32(total), ever[b]
+
+
+def test_a_new_task_is_one_class_and_its_kernel(monkeypatch):
+    # A task declares its reward once per backend, side by side, and registers nothing in
+    # kernels.py: the fused step calls whatever kernel the scenario names (TaskKernels). This
+    # one (simple_spread's world) costs each agent one per entity it touches and fills every
+    # info field the kernels have (success, metric, flag).
+    from owc_sim.core.scenarios import SCENARIOS, SimpleSpread
+
+    class _Bumps(SimpleSpread):
+        INFO = {"bumped": "flag", "success": "success", "bumps": "metric"}
+        reward_envs = staticmethod(_bump_reward_envs)
+
+        def reward(self, world):
+            return -world.contact.sum(-1).to(torch.float32)
+
+        def info(self, world):
+            total = world.contact.sum((1, 2))
+            self.ever = self.ever | (total > 0)
+            return {"bumped": self.ever.clone(), "success": (~self.ever).to(torch.float32),
+                    "bumps": total.to(torch.float32)}
+
+    monkeypatch.setitem(SCENARIOS, "simple_spread", _Bumps)
+    fused, ref = _pair("simple_spread", "owc", {}, batch=6, other="stages", n_agents=5)
+    assert isinstance(fused.scenario, _Bumps) and isinstance(ref.scenario, _Bumps)
+    g = torch.Generator().manual_seed(4)
+    _equal(fused.reset(), ref.reset(), "reset")
+    crowd = (torch.rand(6, 5, 2, generator=g) - 0.5) * 0.4  # overlapping agents
+    _equal(fused.reset_world_at(None, agent_pos=crowd), ref.reset_world_at(None, agent_pos=crowd),
+           "crowd")
+    bumped = 0
+    for k in range(4):
+        act = _act(fused, g)
+        act[..., 1] = 0.0  # turn only: no trig in the positions, so bit for bit
+        o1, r1, d1, i1 = fused.step(act)
+        o2, r2, d2, i2 = ref.step(act)
+        _equal(o1, o2, k)
+        assert torch.equal(r1, r2) and torch.equal(d1, d2), k
+        assert i1.keys() == i2.keys() == _Bumps.INFO.keys(), k
+        assert all(i1[key].dtype == i2[key].dtype and torch.equal(i1[key], i2[key])
+                   for key in i1), k
+        _same_state(fused, ref, k)
+        bumped += int(i1["bumps"].sum())
+    assert bumped > 0  # the crowd did touch

@@ -1,4 +1,4 @@
-"""The numba kernels agree with the torch reference (camera, OWC links, contacts)."""
+"""The numba backend's kernels agree with the torch reference (camera, OWC links, contacts)."""
 import math
 
 import pytest
@@ -12,9 +12,8 @@ pytestmark = pytest.mark.skipif(not kernels.HAVE_NUMBA, reason="numba not instal
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("fov", [100.0, 360.0])
 def test_numba_matches_torch(task, fov):
-    envs = [make_env(EnvConfig(task=task, batch_size=32, fov_deg=fov, seed=2)) for _ in (0, 1)]
-    envs[1].use_numba = envs[1].world.use_numba = False
-    assert envs[0].use_numba
+    cfg = EnvConfig(task=task, batch_size=32, fov_deg=fov, seed=2)
+    envs = [make_env(cfg, backend=name) for name in ("numba", "torch")]
     obs = [e.reset() for e in envs]
     g = torch.Generator().manual_seed(5)
     for _ in range(4):
@@ -50,9 +49,8 @@ def test_fast_atan2_error_is_within_the_pixel_span_slack():
 def test_numba_camera_matches_torch_at_fine_pixels(width, fov):
     # Fine pixels (0.05 deg at W = 2048 over 100 deg): the span slack is then several pixels
     # wide, and the nearest-hit test must still agree with the torch reference's rays.
-    envs = [make_env(EnvConfig(task="predator_prey", batch_size=16, scan_width=width,
-                               fov_deg=fov, seed=3)) for _ in (0, 1)]
-    envs[1].use_numba = envs[1].world.use_numba = False
+    cfg = EnvConfig(task="predator_prey", batch_size=16, scan_width=width, fov_deg=fov, seed=3)
+    envs = [make_env(cfg, backend=name) for name in ("numba", "torch")]
     envs[0].reset()
     envs[1].reset()
     envs[1].world.pos = envs[0].world.pos.clone()

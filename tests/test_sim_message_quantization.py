@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from owc_hw.link import decode_beacon, encode_beacon
-from owc_sim.core import EnvConfig, make_env
+from owc_sim.core import EnvConfig, kernels, make_env
 from owc_sim.core.observation import quantize_message
 
 EDGE_ANGLES = [-math.pi, math.pi - 1e-7, 0.0, math.pi / 32768 * 0.5, -1e-9, 3.0, -3.14159]
@@ -34,13 +34,12 @@ def test_quantization_equals_the_beacon_codec():
     assert torch.equal(again_pos, q_pos) and torch.equal(again_dir, q_dir)
 
 
-@pytest.mark.parametrize("path", ["fused", "numba", "torch"])
-def test_env_quantizes_what_others_sent_not_its_own_row(path):
-    env = make_env(EnvConfig(task="simple_spread", batch_size=8, n_agents=3, comm="full", seed=1))
-    if path != "fused":
-        env.fused = False
-    if path == "torch":
-        env.use_numba = env.world.use_numba = False
+@pytest.mark.parametrize("backend", ["numba", "torch"])
+def test_env_quantizes_what_others_sent_not_its_own_row(backend):
+    if backend == "numba" and not kernels.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    env = make_env(EnvConfig(task="simple_spread", batch_size=8, n_agents=3, comm="full", seed=1),
+                   backend=backend)
     env.reset()
     g = torch.Generator().manual_seed(5)
     obs = env.step(torch.stack([torch.rand(8, 3, generator=g) * 6.28 - 3.14,

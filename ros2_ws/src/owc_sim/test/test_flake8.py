@@ -8,10 +8,6 @@ from ament_flake8.main import main_with_errors
 PKG = Path(__file__).resolve().parents[1]
 CONFIG = PKG.parents[1] / "ament_lint.ini"
 
-# issue 11: owc_sim/core is being refactored; its style fixes land with that work, and until
-# then tests/test_lint.py lints it apart (an expected failure). Drop EXCLUDE afterwards.
-EXCLUDE = [str(PKG / "owc_sim" / "core")]
-
 
 @pytest.mark.flake8
 @pytest.mark.linter
@@ -19,6 +15,6 @@ def test_flake8():
     # ament_flake8 looks for AMENT_IGNORE below the working directory: the package's, as in
     # colcon test
     with contextlib.chdir(PKG):
-        rc, errors = main_with_errors(argv=["--config", str(CONFIG), ".", "--exclude", *EXCLUDE])
+        rc, errors = main_with_errors(argv=["--config", str(CONFIG), "."])
     assert rc == 0, \
         "Found %d code style errors / warnings:\n" % len(errors) + "\n".join(errors)

@@ -8,10 +8,6 @@ from ament_pep257.main import main
 PKG = Path(__file__).resolve().parents[1]
 CONFIG = PKG.parents[1] / "ament_lint.ini"
 
-# issue 11: owc_sim/core is being refactored; its style fixes land with that work, and until
-# then tests/test_lint.py lints it apart (an expected failure). Drop EXCLUDE afterwards.
-EXCLUDE = [str(PKG / "owc_sim" / "core")]
-
 
 @pytest.mark.linter
 @pytest.mark.pep257
@@ -19,6 +15,6 @@ def test_pep257():
     cfg = configparser.ConfigParser(interpolation=None)
     assert cfg.read(CONFIG), f"no {CONFIG}"
     ours = cfg["pep257"]
-    rc = main(argv=[str(PKG), "--exclude", *EXCLUDE, "--add-ignore", *ours["add-ignore"].split(),
+    rc = main(argv=[str(PKG), "--add-ignore", *ours["add-ignore"].split(),
                     "--add-select", *ours["add-select"].split()])
     assert rc == 0, "Found code style errors / warnings"

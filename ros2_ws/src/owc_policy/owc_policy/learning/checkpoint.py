@@ -21,7 +21,7 @@ import torch
 
 from owc_common.safe_torch import TorchFileError, load_data
 
-from .config import ARCH_FIELDS, VC_AIMS, TrainConfig
+from .config import ARCH_FIELDS, TrainConfig, VC_AIMS
 from .features import EnvSpec
 from .policy import Policy
 
@@ -161,8 +161,9 @@ def main(argv=None) -> None:
     p.add_argument("cmd", choices=["export", "info"])
     p.add_argument("src")
     p.add_argument("dst", nargs="?")
-    p.add_argument("--vc-aim", default=None, choices=VC_AIMS, help="export: set where the copy's vc search "
-                   "turns (view | entity; acting only)")
+    p.add_argument("--vc-aim", default=None, choices=VC_AIMS,
+                   help="export: set where the copy's vc search turns (view | entity; "
+                        "acting only)")
     a = p.parse_args(argv)
     from .cli import user_errors  # cli is the CLI layer: imported here, not at the top
     with user_errors(p.prog, CheckpointError):

@@ -28,7 +28,7 @@ import torch
 from tqdm import tqdm
 
 from .checkpoint import CheckpointError, load
-from .config import COMMS, VC_AIMS, TrainConfig
+from .config import COMMS, TrainConfig, VC_AIMS
 from .policy import Policy
 
 

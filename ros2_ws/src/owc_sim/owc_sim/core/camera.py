@@ -60,7 +60,8 @@ def cast_rays(agent_pos: torch.Tensor, view_dir: torch.Tensor, ent_pos: torch.Te
 
 def scans_from_hits(hit: torch.Tensor, palette: torch.Tensor) -> torch.Tensor:
     """hit [B, A, W] long, palette [E, 3] -> scan [B, A, W, 3] RGB in [0, 1] (a uint8 palette,
-    ``palette_uint8``, gives a uint8 scan in 0..255)."""
+    ``palette_uint8``, gives a uint8 scan in 0..255).
+    """
     ext = torch.cat([palette, palette.new_tensor([BACKGROUND])], 0)  # [E + 1, 3]
     return ext[hit]
 

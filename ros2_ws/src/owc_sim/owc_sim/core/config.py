@@ -89,7 +89,8 @@ class EnvConfig(World):
 
 def strict_from_dict(cls, options: dict):
     """cls(**options) for a dataclass, refusing keys it has no field for (a typo must not be
-    silently ignored); the error names them and the allowed ones."""
+    silently ignored); the error names them and the allowed ones.
+    """
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(options) - known)
     if unknown:

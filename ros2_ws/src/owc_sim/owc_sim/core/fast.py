@@ -1,9 +1,9 @@
-"""Fused CPU path of BatchedEnv: one numba call per step (kernels.step_kernel) and per
-reset, on one thread or split over numba's threads (``BatchedEnv.parallel``).
+"""The numba backend: one fused numba call per step (kernels.step_kernel) and per reset, on
+one thread or split over numba's threads (``parallel``). CPU only.
 
-BatchedEnv uses it when numba imports and the device is CPU; it gives the numbers of the
-unfused numba path (torch kinematics/rewards + separate kernels) and the same Observation /
-reward / done / info tensors, with far less per-call overhead (tests/test_sim_fast.py).
+It gives the numbers of the torch reference (backend.TorchBackend) with the kernels' camera,
+links and contacts, and the same Observation / reward / done / info tensors, with far less
+per-call overhead (tests/test_sim_fast.py).
 
 Outputs go into blocks of an OutputPool (outputs.py: what a caller may keep, and why blocks).
 
@@ -14,91 +14,133 @@ from __future__ import annotations
 
 import math
 import threading
-from typing import Optional, Tuple
+from typing import Callable, Optional, Tuple
 
 import numpy as np
 import torch
 
 from . import kernels
+from .backend import Backend, StepResult, scan_palette
+from .camera import owc_links
 from .observation import Observation
 from .outputs import OutputPool, steps_per_block
+from .tasks.base import INFO_FIELDS
 
 # numba's workqueue threading layer (the one without OpenMP / TBB) must not be entered by two
 # threads at once: parallel kernel calls of all envs in a process take turns
 _PARALLEL_LOCK = threading.Lock()
 
-# (object, attribute, numpy dtype) of the state the kernels update
+# Each call is split over numba's threads from PARALLEL_MIN_BATCH envs on (on the 2-core CI
+# machine: B = 32 about even, B = 128 ~2x; below, the thread hand-off costs more than it saves).
+PARALLEL_MIN_BATCH = 32
+
+# (object, attribute, numpy dtype) of the state the kernels update (kernels.State's order)
 _STATE = (("world", "pos", np.float32), ("world", "view_dir", np.float32),
           ("world", "steps", np.int64), ("world", "contact", np.bool_),
           ("scenario", "ever", np.bool_))
 
 
-def _hist_of(o: list) -> tuple:
-    """The history fields (scans, topology, heard, comm_pos, comm_dir) of the output arrays."""
-    return o[0], o[4], o[5], o[6], o[7]
+class _Bound:
+    """A fused kernel called with one fixed set of argument types (the backend builds every
+    argument the same way each call). The first call goes through numba's dispatcher (which
+    types the arguments, compiles or loads the cache); later calls go straight to that
+    overload's entry point. Typing the ~40 arrays of a fused call costs ~8 us in the
+    dispatcher, most of it for NamedTuples (numba's C fast path takes plain tuples only),
+    more than the kernel work of a B = 1 step; the entry point unboxes them in ~2 us.
+    """
+
+    __slots__ = ("dispatcher", "entry")
+
+    def __init__(self, dispatcher: Callable) -> None:
+        self.dispatcher, self.entry = dispatcher, None
+
+    def __call__(self, *args) -> None:
+        if self.entry is not None:
+            self.entry(*args)
+            return
+        with kernels.first_class_functions():  # typing TaskKernels' field
+            self.dispatcher(*args)
+        sig = tuple(self.dispatcher.typeof_pyval(a) for a in args)
+        self.entry = self.dispatcher.overloads[sig].entry_point
 
 
-class FastPath:
+class NumbaBackend(Backend):
+    name = "numba"
+
     def __init__(self, env) -> None:
-        cfg, w = env.cfg, env.world
-        self.env, self.world, self.scenario = env, w, env.scenario
+        cfg, w, sc = env.cfg, env.world, env.scenario
+        self.env, self.world, self.scenario = env, w, sc
         b, a, e, t, wd = cfg.batch_size, w.n_agents, w.n_entities, cfg.history, cfg.scan_width
-        self.task = cfg.task
         f32 = np.float32
-        pal = env._scan_palette().numpy()  # in the scans' dtype (EnvConfig.scan_dtype)
+        self.parallel = b >= PARALLEL_MIN_BATCH and kernels.num_threads() > 1
+        pal = scan_palette(w.palette, env.scan_dtype).numpy()
         palette = np.concatenate([pal, np.zeros((1, 3), pal.dtype)])  # + background
-        self.consts = tuple(np.array(c, order="C") for c in (  # copies
+        self.consts = kernels.Consts(*(np.array(c, order="C") for c in (  # copies
             w.radius.numpy(), w._pair.numpy(), w._push.numpy(), palette,
-            w.max_distance.numpy(), (~w.is_adversary).numpy()))
+            w.max_distance.numpy(), env.can_comm.numpy())))
         co, so = np.empty(wd), np.empty(wd)
         kernels.pixel_offsets(env.fov, wd, co, so)
-        rng2 = math.inf if cfg.owc_max_range is None else cfg.owc_max_range ** 2
         self.ber = cfg.comm == "owc" and cfg.owc_ber > 0.0
-        p_ok = (1.0 - cfg.owc_ber) ** cfg.owc_frame_bits
-        self.params = (co, so,
-                       np.array([kernels.TASK_CODE[cfg.task], kernels.COMM_CODE[cfg.comm],
-                                 cfg.contact_iterations, cfg.max_steps, cfg.history], np.int64),
-                       np.array([env.fov, math.cos(env.rx_fov / 2), rng2, cfg.field_half_size]),
-                       np.array([cfg.cover_threshold, p_ok, cfg.collision_penalty], f32))
-        # placement: value = lo + scale * u per entity (agents, fixed entities), then view dir
-        lim = cfg.field_half_size
-        lo, scale = [], []
-        for m, kind in enumerate(w.kinds):
-            if m < a:
-                low, high = -lim, lim
-            else:
-                r = env.scenario.landmark_range if kind == "landmark" else \
-                    env.scenario.obstacle_range
-                low, high = -r * lim, r * lim
-            lo.append(low), scale.append(high - low)
-        lo.append(-math.pi), scale.append(math.pi - -math.pi)
-        self.lo, self.scale = np.array(lo, f32), np.array(scale, f32)
+        self.params = kernels.Params(
+            pixel_cos=co, pixel_sin=so, comm=kernels.COMM_CODE[cfg.comm],
+            contact_iterations=int(cfg.contact_iterations), max_steps=int(cfg.max_steps),
+            history=int(t), fov=float(env.fov), rx_cos_half=math.cos(env.rx_fov / 2),
+            max_range2=math.inf if cfg.owc_max_range is None else float(cfg.owc_max_range) ** 2,
+            half_size=float(cfg.field_half_size), cover_threshold=f32(cfg.cover_threshold),
+            frame_ok=f32((1.0 - cfg.owc_ber) ** cfg.owc_frame_bits),
+            collision_penalty=f32(cfg.collision_penalty))
+        bounds = sc.placement(w.kinds, a)  # the torch reference draws from the same bounds
+        self.placement = kernels.Placement(np.array([lo for lo, _ in bounds], f32),
+                                           np.array([hi - lo for lo, hi in bounds], f32))
         self.n_draw = 3 * a + 2 * (e - a)  # uniform draws per placed env
         f32t, boolt = torch.float32, torch.bool
-        # Observation fields (history ones are ring buffers), then reward, done, info
+        # Observation fields (history ones are ring buffers), reward, done, then the info
+        # fields the scenario fills (Scenario.INFO)
         specs = [((b, a, t, wd, 3), env.scan_dtype, True), ((b, a, 2), f32t, False),
                  ((b, a), f32t, False), ((b, a, e), f32t, False), ((b, a, t, a, e), f32t, True),
                  ((b, a, t, a), boolt, True), ((b, a, t, a, 2), f32t, True),
-                 ((b, a, t, a), f32t, True),
-                 ((b, a), f32t, False), ((b,), boolt, False), ((b,), f32t, False),
-                 ((b,), f32t if cfg.task == "simple_spread" else boolt, False)]
+                 ((b, a, t, a), f32t, True), ((b, a), f32t, False), ((b,), boolt, False)]
+        used = [f for f in INFO_FIELDS if f in sc.INFO.values()]  # pool fields 10, 11, ...
+        specs += [((b,), boolt if f == "flag" else f32t, False) for f in used]
+        self._info = [(key, 10 + used.index(f)) for key, f in sc.INFO.items()]
+        self._results = [10 + used.index(f) if f in used else f for f in INFO_FIELDS]
         k = steps_per_block(specs, t, cfg.max_steps)
         self.pool = OutputPool(specs, k, t)
-        self.hits = np.zeros((b, a, wd), np.int16)
-        self._dummy = np.zeros((k, b), f32), np.zeros((k, b), np.bool_)
+        self._hits = np.zeros((b, a, wd), np.int16)  # [B, A, W] entity index per pixel
+        self._hits_t: Optional[torch.Tensor] = None
+        self._dummy = {"success": np.zeros((k, b), f32), "metric": np.zeros((k, b), f32),
+                       "flag": np.zeros((k, b), np.bool_)}
         self._nodraw = np.zeros((0, 0, 0), f32)
+        self._noplace = np.zeros(0, f32)
         self._all = np.arange(b, dtype=np.int64)
         self._ones = np.ones(b, np.bool_)
-        self._st: Optional[tuple] = None
-        # where the last observation's history is: (5 flat time-major arrays, first slot,
-        # pool block or None for one adopted from the torch path)
+        self._st: Optional[kernels.State] = None
+        self._block: Optional[tuple] = None  # (pool block, its Ring, Now, Results)
+        self._bind()
+        # where the last observation's history is: (Ring of flat time-major arrays, its first
+        # slot, the pool block holding it)
         self.prev: Optional[tuple] = None
-        self.last: Optional[Observation] = None
+
+    def _bind(self) -> None:
+        """The scenario's TaskKernels and the fused kernels, bound afresh (see _Bound)."""
+        self.task = kernels.task_kernels(self.scenario.reward_envs)
+        self._kernels = {k: _Bound(getattr(kernels, k)) for k in
+                         ("step_kernel", "step_kernel_par", "reset_kernel", "reset_kernel_par")}
+
+    # An env may be pickled (supersuit's vector envs copy it that way); the kernel handles are
+    # numba objects that cannot be, and are rebuilt instead (with the block's argument tuples).
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in ("task", "_kernels", "_block")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state, _block=None)
+        self._bind()
 
     # -- state -------------------------------------------------------------------------------
-    def _state(self) -> Tuple[tuple, bool]:
+    def _state(self) -> Tuple[kernels.State, bool]:
         """(in, out) numpy arrays of every state field; out is a new array where the current
-        one was handed out as a tensor (or set from one)."""
+        one was handed out as a tensor (or set from one).
+        """
         w, sc = self.world.__dict__, self.scenario.__dict__
         if self._st is not None and not w["_exposed"] and not sc["_exposed"]:
             return self._st, False
@@ -114,9 +156,9 @@ class FastPath:
                     arr = np.ascontiguousarray(ten.numpy(), dtype=dt)
                     ten = True
             out += [arr, arr if ten is None else np.empty_like(arr)]
-        return tuple(out), True
+        return kernels.State(*out), True
 
-    def _commit(self, st: tuple) -> None:
+    def _commit(self, st: kernels.State) -> None:
         w, sc = self.world.__dict__, self.scenario.__dict__
         for k, (owner, name, _) in enumerate(_STATE):
             d = w if owner == "world" else sc
@@ -124,104 +166,110 @@ class FastPath:
             if d["_n_" + name] is not new:
                 d["_n_" + name], d["_t_" + name] = new, None
         w["_exposed"] = sc["_exposed"] = False
-        self._st = tuple(x for k in range(len(_STATE)) for x in (st[2 * k + 1],) * 2)
+        self._st = kernels.State(*(x for k in range(len(_STATE)) for x in (st[2 * k + 1],) * 2))
 
-    def _take(self, reset: bool) -> Tuple[int, tuple, tuple, int, bool]:
-        """(k, outs, hist, pk, fill_all) for the next result: k in the pool, the flat history
+    def _take(self, reset: bool) -> Tuple[int, kernels.Ring, kernels.Ring, int, bool]:
+        """(k, outs, hist, pk, fill_all) for the next result: k in the pool, the history
         fields written and read, the first slot of the previous observation in hist, and
         whether there is none (every slot gets the new frame). A reset, or a step after an
         observation not in the pool's current block, starts a new block (k = 0: all T slots
-        are written)."""
+        are written).
+        """
         prev = self.prev
         fresh = reset or prev is None or prev[2] is not self.pool.block
         kk = self.pool.take(fresh)
-        outs = _hist_of(self.pool.flats)
+        outs = self._of_block()[1]
         if prev is None:
             return kk, outs, outs, 0, True
         return kk, outs, prev[0], prev[1], False
 
-    def adopt_history(self, buf: Optional[dict]) -> None:
-        """Continue from the torch path's History buffers (None: no history yet)."""
-        if buf is None:
-            self.prev = None
-            return
-        arrs = tuple(np.ascontiguousarray(buf[k].detach().cpu().movedim(2, 0).numpy())
-                     .reshape(-1)
-                     for k in ("scans", "topology", "heard", "comm_pos", "comm_dir"))
-        self.prev = (arrs, 0, None)
-
-    def history_dict(self) -> Optional[dict]:
-        """The history buffers of the last observation, for the torch path."""
-        if self.last is None:
-            return None
-        o = self.last
-        return {"scans": o.scans, "topology": o.topology, "heard": o.heard,
-                "comm_pos": o.comm_pos, "comm_dir": o.comm_dir}
-
     def _draw(self) -> np.ndarray:
+        """[B, A, A] float32 uniform draws for the BER of the OWC links (none without BER)."""
         if not self.ber:
             return self._nodraw
         b, a = self.env.batch_size, self.world.n_agents
         return torch.rand(b, a, a, generator=self.env.generator).numpy()
 
-    def _run(self, serial, parallel, *args) -> None:
-        """The serial kernel, or (env.parallel) its parallel twin under the process lock."""
-        if self.env.parallel:
+    def _run(self, name: str, *args) -> None:
+        """The serial kernel, or (parallel) its parallel twin under the process lock."""
+        if self.parallel:
             with _PARALLEL_LOCK:
-                parallel(*args)
+                self._kernels[name + "_par"](*args)
         else:
-            serial(*args)
+            self._kernels[name](*args)
+
+    def _of_block(self) -> Tuple[tuple, kernels.Ring, kernels.Now, kernels.Results]:
+        """(block, Ring, Now, Results) of the pool's current block, made once per block."""
+        pool = self.pool
+        if self._block is None or self._block[0] is not pool.block:
+            f, o = pool.flats, pool.arrays
+            ring = kernels.Ring(f[0], f[4], f[5], f[6], f[7])  # Observation's field order
+            res = kernels.Results(o[8], o[9], *(o[r] if isinstance(r, int) else self._dummy[r]
+                                                for r in self._results))
+            self._block = (pool.block, ring, kernels.Now(f[1], f[2], f[3]), res)
+        return self._block
 
     # -- step / reset --------------------------------------------------------------------------
-    def step(self, action: np.ndarray):
+    def step(self, action: torch.Tensor) -> StepResult:
+        act = (action.detach() if action.requires_grad else action).numpy()
+        if not act.flags.c_contiguous:
+            act = np.ascontiguousarray(act)
         st, changed = self._state()
         draw = self._draw()
         pool = self.pool
         kk, outs, hist, pk, fill_all = self._take(reset=False)
-        o = pool.arrays
-        if self.task == "simple_spread":
-            res = (o[8], o[9], o[10], o[11], self._dummy[1])
-        else:
-            res = (o[8], o[9], o[10], self._dummy[0], o[11])
-        f = pool.flats
-        self._run(kernels.step_kernel, kernels.step_kernel_par,
-                  action, st, self.consts, self.params, hist, pk, fill_all, outs,
-                  (f[1], f[2], f[3]), res, kk, self.hits, draw)
+        _, _, now, res = self._block
+        self._run("step_kernel", act, st, self.consts, self.params, self.task, hist, pk,
+                  fill_all, outs, now, res, kk, self._hits, draw)
         if changed:
             self._commit(st)
+        self._hits_t = None
         g = pool.step_views(kk)
         self.prev = (outs, kk, pool.block)
-        obs = self.last = Observation(*g[:8])
-        if self.task == "simple_spread":
-            info = {"covered_fraction": g[10], "success": g[10], "min_dist_sum": g[11]}
-        elif self.task == "predator_prey":
-            info = {"captured": g[11], "success": g[10]}
-        else:
-            info = {"adversary_reached": g[11], "success": g[10]}
-        return obs, g[8], g[9], info
+        return Observation(*g[:8]), g[8], g[9], {key: g[i] for key, i in self._info}
 
-    def reset(self, idx: Optional[np.ndarray], place: bool) -> Observation:
-        """Reset envs idx (None: all); place: random placement from the env's generator."""
+    def reset(self, env_index: Optional[torch.Tensor], place: bool) -> Observation:
         b = self.env.batch_size
-        if idx is None:
+        if env_index is None:
             idx, mask = self._all, self._ones
         else:
+            idx = np.ascontiguousarray(env_index.cpu().numpy(), dtype=np.int64)
             mask = np.zeros(b, np.bool_)
             mask[idx] = True
         if place:
             u = torch.rand(idx.shape[0] * self.n_draw, generator=self.env.generator).numpy()
         else:
-            u = self.lo[:0]
+            u = self._noplace
         st, changed = self._state()
         draw = self._draw()
         pool = self.pool
         kk, outs, hist, pk, fill_all = self._take(reset=True)
-        f = pool.flats
-        self._run(kernels.reset_kernel, kernels.reset_kernel_par,
-                  place, idx, u, self.lo, self.scale, st, self.consts, self.params, mask,
-                  fill_all, hist, pk, outs, (f[1], f[2], f[3]), kk, self.hits, draw)
+        self._run("reset_kernel", place, idx, u, self.placement, st, self.consts, self.params,
+                  mask, fill_all, hist, pk, outs, self._block[2], kk, self._hits, draw)
         if changed:
             self._commit(st)
+        self._hits_t = None
         self.prev = (outs, kk, pool.block)
-        obs = self.last = Observation(*pool.step_views(kk)[:8])
-        return obs
+        return Observation(*pool.step_views(kk)[:8])
+
+    # -- current state -------------------------------------------------------------------------
+    @property
+    def hits(self) -> torch.Tensor:
+        if self._hits_t is None:
+            self._hits_t = torch.from_numpy(self._hits.astype(np.int64))
+        return self._hits_t
+
+    def owc_links(self) -> torch.Tensor:
+        """The kernels' links without BER; with BER (or another comm mode) the torch
+        reference's, whose draws come from env.generator.
+        """
+        env, w, c = self.env, self.world, self.env.cfg
+        if c.comm == "owc" and c.owc_ber == 0.0:
+            heard = torch.empty(env.batch_size, w.n_agents, w.n_agents, dtype=torch.bool)
+            kernels.owc_kernel(w.agent_pos.numpy(), w.view_dir.numpy(), w.pos.numpy(),
+                               w.radius.numpy(), env.can_comm.numpy(), self.params.rx_cos_half,
+                               self.params.max_range2, heard.numpy())
+            return heard
+        return owc_links(w.agent_pos, w.view_dir, w.pos, w.radius, env.can_comm, c.comm,
+                         env.rx_fov, c.owc_max_range, c.owc_ber, c.owc_frame_bits,
+                         env.generator)

@@ -1,42 +1,56 @@
-"""Numba kernels for the hot path on CPU. Used when numba imports and the device is CPU;
-``camera.py`` / ``world.py`` / ``scenarios.py`` hold the torch reference the tests compare against.
+"""Numba kernels of the numba backend (fast.py); ``camera.py`` / ``world.py`` / the scenarios
+hold the torch reference (backend.TorchBackend) the tests compare against.
 
-Two layers:
+Three layers:
 
 - range helpers (``_sense_range``, ``_owc_range``, ``_contact_envs``, ``_overlap_range``,
   ...): the arithmetic, written once; each does its part for a range of envs of the batch
   arrays;
-- batched kernels built from them: the separate ones (``sense_kernel``, ``owc_kernel``,
-  ``contact_kernel``, ``overlap_kernel``; used by ``World`` and by the env's unfused numba
-  path), and the fused ones (``step_kernel``, ``reset_kernel`` and their ``*_par`` versions
-  over numba's threads) that do a whole env step or reset in one call (see ``fast.py``).
+- separate batched kernels built from them (``sense_kernel``, ``owc_kernel``,
+  ``contact_kernel``, ``overlap_kernel``): one stage each, for ``NumbaBackend.owc_links`` and
+  for the tests that check each stage alone;
+- the fused kernels (``step_kernel``, ``reset_kernel`` and their ``*_par`` versions over numba's
+  threads) that do a whole env step or reset in one call.
+
+Their arguments are the NamedTuples below (``Consts``, ``Params``, ``State``, ...): one field
+per quantity, named, with its unit. The task's reward is not in this file: each scenario
+registers its own small kernel (``reward_envs`` in ``tasks/*.py``, signature ``REWARD_ARGS``)
+and the fused step calls it through a function pointer (``TaskKernels``).
 
 The helpers loop over envs themselves and index the batch arrays ([B, ...]) directly, with no
 array view or array argument per env: numba counts the references to an array each variable
 is bound to with atomic operations, and in functions this size its pruning pass leaves them
 in; per env they had cost about a third of a fused step.
 
-They share one file on purpose: numba's on-disk cache notices edits only in the file of the
-function it compiled, so a helper edited in another file would leave stale machine code.
+Everything the fused kernels compile in lives in this one file on purpose, the NamedTuples
+included (compiled code reads their fields by position): numba's on-disk cache notices edits
+only in the file of the function it compiled, so a helper (or a field order) edited in another
+file would leave stale machine code. A scenario's reward kernel is cached in its own file and
+called through a pointer, never compiled into this file's code, so editing it is safe too.
 
 Every kernel works env by env, so an env's result never depends on the batch it sits in.
 The camera looks at each entity only over the pixels its angular extent can cover and tests
 rays exactly (same quadratic as the torch reference), nearest hit wins (_sense_range).
 Float32 state is computed in float32 where the torch reference does (kinematics, rewards), so
-the fused step reproduces the unfused numba path bit for bit (tests/test_sim_fast.py).
+the fused step reproduces the torch reference's arithmetic with these kernels' camera, links
+and contacts bit for bit (tests/test_sim_fast.py).
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import warnings
+from typing import Iterator, NamedTuple
 
 import numpy as np
 
 try:  # optional dependency: the torch reference runs without it
     import numba
-    from numba import njit, prange
+    from numba import njit, prange, types
+    from numba.experimental import structref
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - numba is in the bench/dev requirements
-    numba = None
+    numba = types = structref = None
     HAVE_NUMBA = False
     prange = range
 
@@ -48,9 +62,165 @@ def num_threads() -> int:
     """Threads the ``*_par`` kernels run on (numba.set_num_threads); 1 without numba."""
     return numba.get_num_threads() if HAVE_NUMBA else 1
 
-# task / comm codes of the fused kernels
-TASK_CODE = {"simple_spread": 0, "predator_prey": 1, "keep_away": 2}
-COMM_CODE = {"full": 0, "owc": 1, "none": 2}
+
+# comm modes of the fused kernels (Params.comm)
+COMM_FULL, COMM_OWC, COMM_NONE = 0, 1, 2
+COMM_CODE = {"full": COMM_FULL, "owc": COMM_OWC, "none": COMM_NONE}
+
+
+# -- kernel arguments ---------------------------------------------------------------------------
+# Shapes: B envs, A agents, E entities, W pixels, T history slots, K steps of an output block,
+# L = K + T - 1 ring slots. "flat": a 1-D view of a C-contiguous array of that shape.
+class Consts(NamedTuple):
+    """What an env's entities are (the same every call)."""
+
+    radius: np.ndarray     # [E] float32 m
+    pair: np.ndarray       # [A, E] bool, agent i and entity m push each other apart
+    push: np.ndarray       # [A, E] float32, share of the overlap i moves by (0.5, 1 vs fixed)
+    palette: np.ndarray    # [E + 1, 3] in the scans' dtype; row E: background (black)
+    max_dist: np.ndarray   # [A] float32 m, S (longest move of a step)
+    can_comm: np.ndarray   # [A] bool, sends and receives OWC frames
+
+
+class Params(NamedTuple):
+    """The env's configuration as the kernels read it (the same every call)."""
+
+    pixel_cos: np.ndarray     # [W] float64, cos of pixel k's angle from the view direction
+    pixel_sin: np.ndarray     # [W] float64, sin of it
+    comm: int                 # COMM_FULL | COMM_OWC | COMM_NONE
+    contact_iterations: int   # Jacobi passes of overlap resolution per step
+    max_steps: int            # episode length, steps (done when reached)
+    history: int              # T, slots of the observation history
+    fov: float                # camera FOV, rad
+    rx_cos_half: float        # cos(receiver FOV / 2)
+    max_range2: float         # m^2, OWC range squared (inf: unlimited)
+    half_size: float          # m, agents' centres are clamped into [-L, L]^2
+    cover_threshold: np.float32    # m, landmark covered / target reached
+    frame_ok: np.float32           # probability that a frame survives the bit-error rate
+    collision_penalty: np.float32  # reward per other agent touched (simple_spread)
+
+
+class State(NamedTuple):
+    """The simulation state, in -> out (out may be the same array as in: updated in place)."""
+
+    pos_in: np.ndarray       # [B, E, 2] float32 m
+    pos_out: np.ndarray
+    dir_in: np.ndarray       # [B, A] float32 rad, view directions
+    dir_out: np.ndarray
+    steps_in: np.ndarray     # [B] int64, steps since the env's reset
+    steps_out: np.ndarray
+    contact_in: np.ndarray   # [B, A, E] bool, touched this step
+    contact_out: np.ndarray
+    ever_in: np.ndarray      # [B] bool, the scenario's episode flag (captured / reached)
+    ever_out: np.ndarray
+
+
+class Ring(NamedTuple):
+    """The history fields of an output block: flat [L, B, A, ...] ring buffers, time first."""
+
+    scans: np.ndarray     # flat [L, B, A, W, 3] in the scans' dtype
+    topology: np.ndarray  # flat [L, B, A, A, E] float32
+    heard: np.ndarray     # flat [L, B, A, A] bool
+    comm_pos: np.ndarray  # flat [L, B, A, A, 2] float32 m
+    comm_dir: np.ndarray  # flat [L, B, A, A] float32 rad
+
+
+class Now(NamedTuple):
+    """The per-step observation fields of an output block."""
+
+    pos: np.ndarray            # flat [K, B, A, 2] float32 m
+    view_dir: np.ndarray       # flat [K, B, A] float32 rad
+    self_topology: np.ndarray  # flat [K, B, A, E] float32
+
+
+class Results(NamedTuple):
+    """Reward, done and the scenario's info of an output block (a task fills what it uses:
+    Scenario.INFO; the others are dummies).
+    """
+
+    reward: np.ndarray   # [K, B, A] float32
+    done: np.ndarray     # [K, B] bool
+    success: np.ndarray  # [K, B] float32
+    metric: np.ndarray   # [K, B] float32, the task's float metric (min_dist_sum)
+    flag: np.ndarray     # [K, B] bool, the task's episode flag (captured, adversary_reached)
+
+
+class Placement(NamedTuple):
+    """Random placement: value = low + span * u, u uniform in [0, 1) (Scenario.placement)."""
+
+    low: np.ndarray   # [E + 1] float32: per entity (m, x and y alike), last: view dir (rad)
+    span: np.ndarray  # [E + 1] float32, high - low
+
+
+# -- task kernels -------------------------------------------------------------------------------
+# A scenario's reward kernel (REWARD_ARGS) for envs b0..b1-1 of a step:
+#     reward_envs(b0, b1, pos, contact, ever, kk, cover_threshold, collision_penalty,
+#                 reward, success, metric, flag)
+#     b0, b1, kk        int64; kk: index of this step in the output block
+#     pos               [B, E, 2] float32 m, after the step's contacts are resolved
+#     contact           [B, A, E] bool, touched on the proposed positions
+#     ever              [B] bool, the episode flag; the kernel updates it
+#     cover_threshold   float32 m; collision_penalty float32 (Params)
+#     reward, success, metric, flag: Results' arrays; the kernel writes [kk, b] of them
+# Plain arguments, not a NamedTuple of this file: the reward kernel is cached in its own file,
+# which must not depend on a field order here.
+REWARD_ARGS = ("b0", "b1", "pos", "contact", "ever", "kk", "cover_threshold",
+               "collision_penalty", "reward", "success", "metric", "flag")
+
+if HAVE_NUMBA:
+    def _arr(dtype, ndim: int):
+        return types.Array(dtype, ndim, "C")
+
+    REWARD_SIGNATURE = types.void(
+        types.int64, types.int64, _arr(types.float32, 3), _arr(types.boolean, 3),
+        _arr(types.boolean, 1), types.int64, types.float32, types.float32,
+        _arr(types.float32, 3), _arr(types.float32, 2), _arr(types.float32, 2),
+        _arr(types.boolean, 2))
+
+    @structref.register
+    class TaskKernelsType(types.StructRef):
+        def preprocess_fields(self, fields):
+            return tuple((name, types.unliteral(t)) for name, t in fields)
+
+    class TaskKernels(structref.StructRefProxy):
+        """The numba side of a scenario: its reward kernel as a first-class function (one
+        signature, REWARD_SIGNATURE). The fused kernels call it through its pointer, so they
+        compile (and cache) once for every task, and a scenario's kernel never ends up inside
+        this file's cached code. Unboxed per call as one pointer (a tuple holding the function
+        would be typed anew each call, ~60 us).
+        """
+
+        def __new__(cls, reward):
+            return structref.StructRefProxy.__new__(cls, reward)
+
+    structref.define_proxy(TaskKernels, TaskKernelsType, ["reward"])
+
+_TASKS: dict = {}
+
+
+@contextlib.contextmanager
+def first_class_functions() -> Iterator[None]:
+    """numba warns each time it types a first-class function that the feature is experimental;
+    TaskKernels uses one on purpose (and the tests check its numbers), so not on these calls.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "First-class function type feature is experimental")
+        yield
+
+
+def task_kernels(reward) -> "TaskKernels":
+    """TaskKernels of a scenario's reward kernel (compiled for REWARD_SIGNATURE, or loaded from
+    numba's cache, once per process; no other signature is compiled after that).
+    """
+    if reward not in _TASKS:
+        reward.compile(REWARD_SIGNATURE)
+        if len(reward.signatures) != 1:
+            raise TypeError(f"{reward.py_func.__name__}: a reward kernel is called with "
+                            f"REWARD_SIGNATURE only, got {reward.signatures}")
+        reward.disable_compile()  # one overload: numba can type it as a function pointer
+        with first_class_functions():
+            _TASKS[reward] = TaskKernels(reward)
+    return _TASKS[reward]
 
 
 # -- helpers ---------------------------------------------------------------------------------
@@ -66,7 +236,8 @@ def pixel_offsets(fov, width, co, so):
 @njit(cache=True, inline="always")
 def _atan2(y, x):
     """atan2 to within 1.2e-5 rad (Abramowitz & Stegun 4.4.49 on [0, 1], then octants): only
-    sets the pixel span a disc may cover, which gets ANGLE_SLACK of margin for it."""
+    sets the pixel span a disc may cover, which gets ANGLE_SLACK of margin for it.
+    """
     ax, ay = abs(x), abs(y)
     big, small = max(ax, ay), min(ax, ay)
     if big == 0.0:
@@ -95,7 +266,8 @@ REGULAR = 2.0 ** -38
 @njit(cache=True, inline="always")
 def _tca(cd, sd, cok, sok, wx, wy):
     """t_ca of a pixel ray (view cos / sin cd, sd turned by the pixel offset cok, sok) and a
-    disc centre w (camera frame), exactly as the torch reference (camera.cast_rays) forms it."""
+    disc centre w (camera frame), exactly as the torch reference (camera.cast_rays) forms it.
+    """
     return (cd * cok - sd * sok) * wx + (sd * cok + cd * sok) * wy
 
 
@@ -114,7 +286,8 @@ def _sense_range(b0, b1, agent_pos, cs, ent_pos, radius, fov, co, so, hits, topo
     is not degenerate (REGULAR) the pixels it hits are one run: its two ends are found with
     the exact test and the pixels between are taken without one (no sqrt); only where two
     discs claim a pixel are their distances computed and compared. Other discs (the camera
-    on a disc's edge, an extent wrapping round the back of a wide FOV) test every pixel."""
+    on a disc's edge, an extent wrapping round the back of a wide FOV) test every pixel.
+    """
     n_a = cs.shape[1]
     n_e = radius.shape[0]
     width = hits.shape[2]
@@ -214,7 +387,8 @@ def _sense_range(b0, b1, agent_pos, cs, ent_pos, radius, fov, co, so, hits, topo
 def _owc_range(b0, b1, agent_pos, cs, ent_pos, radius, can_comm, cos_half, max_range2,
                heard):
     """OWC links of envs b0..b1-1 as camera.owc_links(mode="owc") without BER -> heard
-    [B,A,A]; cs [B,A,2] float32 cos / sin of the view directions."""
+    [B,A,A]; cs [B,A,2] float32 cos / sin of the view directions.
+    """
     n_a = cs.shape[1]
     n_e = radius.shape[0]
     for b in range(b0, b1):
@@ -252,7 +426,8 @@ def _owc_range(b0, b1, agent_pos, cs, ent_pos, radius, can_comm, cos_half, max_r
 @njit(cache=True)
 def _view_cs(b0, b1, view_dir, cs):
     """cs [B,A,2] float32 <- cos / sin of view_dir [B,A] (float32, as the kinematics has them)
-    for envs b0..b1-1."""
+    for envs b0..b1-1.
+    """
     for b in range(b0, b1):
         for i in range(view_dir.shape[1]):
             cs[b, i, 0], cs[b, i, 1] = math.cos(view_dir[b, i]), math.sin(view_dir[b, i])
@@ -263,7 +438,8 @@ def _contact_envs(envs, pos, n_agents, radius, pair, push, iterations, half_size
     """Jacobi overlap resolution of the agents of envs [n] (pos [B,E,2] in place). Agents are
     clamped into the field after every pass (and once with 0 passes, as the torch reference
     World.resolve_contacts does). A pass that changes no coordinate leaves every later pass
-    the same positions, so those are skipped."""
+    the same positions, so those are skipped.
+    """
     n_e = pos.shape[1]
     shift = np.empty((n_agents, 2))
     for r in range(envs.shape[0]):
@@ -314,75 +490,15 @@ def _overlap_range(b0, b1, pos, n_agents, radius, pair, contact):
                 contact[b, i, m] = pair[i, m] and dx * dx + dy * dy < rs * rs
 
 
-@njit(cache=True)
-def _reward_range(b0, b1, task, pos, contact, n_a, thr, pen, ever, kk, rew, o_f, o_f2, o_b):
-    """Reward rew[kk, b] [A] of the step just taken and the info (o_f, o_f2, o_b [K,B]) of envs
-    b0..b1-1; ever [B] (predator_prey: caught, keep_away: reached) updated."""
-    n_e = pos.shape[1]
-    n = n_a - 1
-    for b in range(b0, b1):
-        if task == 0:  # simple_spread: eq. (1) shared, minus own contacts with other agents
-            dsum = np.float32(0.0)
-            cnt = 0
-            for m in range(n_a, n_e):
-                best = np.float32(np.inf)
-                for i in range(n_a):
-                    dx, dy = pos[b, m, 0] - pos[b, i, 0], pos[b, m, 1] - pos[b, i, 1]
-                    d = np.float32(math.sqrt(np.float32(dx * dx + dy * dy)))
-                    if d < best:
-                        best = d
-                dsum = np.float32(dsum + best)
-                if best < thr:
-                    cnt += 1
-            team = -dsum
-            for i in range(n_a):
-                c = 0
-                for j in range(n_a):
-                    if contact[b, i, j]:
-                        c += 1
-                rew[kk, b, i] = np.float32(team - pen * np.float32(c))
-            n_l = n_e - n_a
-            o_f[kk, b] = np.float32(cnt) / np.float32(n_l) if n_l > 0 else np.float32(np.nan)
-            o_f2[kk, b], o_b[kk, b] = dsum, False
-        elif task == 1:  # predator_prey: +-10 per good agent touching the adversary
-            c = 0
-            for i in range(n):
-                if contact[b, i, n]:
-                    c += 1
-            catches = np.float32(10.0) * np.float32(c)
-            for i in range(n):
-                rew[kk, b, i] = catches
-            rew[kk, b, n] = -catches
-            ever[b] = ever[b] or c > 0
-            o_f[kk, b] = np.float32(1.0) if ever[b] else np.float32(0.0)
-            o_f2[kk, b], o_b[kk, b] = np.float32(0.0), ever[b]
-        else:  # keep_away: target is entity n + 1
-            good = np.float32(np.inf)
-            adv = np.float32(0.0)
-            for i in range(n + 1):
-                dx, dy = pos[b, i, 0] - pos[b, n + 1, 0], pos[b, i, 1] - pos[b, n + 1, 1]
-                d = np.float32(math.sqrt(np.float32(dx * dx + dy * dy)))
-                if i < n:
-                    if d < good:
-                        good = d
-                else:
-                    adv = d
-            team = adv - good
-            for i in range(n):
-                rew[kk, b, i] = team
-            rew[kk, b, n] = -adv
-            ever[b] = ever[b] or adv < thr
-            o_f[kk, b] = np.float32(0.0) if ever[b] else np.float32(1.0)
-            o_f2[kk, b], o_b[kk, b] = np.float32(0.0), ever[b]
-
-
-# -- separate batched kernels (World / unfused numba path) ------------------------------------
+# -- separate batched kernels: one stage each (NumbaBackend.owc_links; the tests check each ----
+# stage with them against the torch reference)
 @njit(cache=True)
 def sense_kernel(agent_pos, view_dir, ent_pos, radius, palette, fov, width,
                  hit, scan, topo):
     """agent_pos [B,A,2], view_dir [B,A] float32, ent_pos [B,E,2], radius [E], palette [E,3]
     -> hit [B,A,W] int64 (E = background), scan [B,A,W,3] (the palette's values, float32 or
-    uint8), topo [B,A,E] (outputs, in place)."""
+    uint8), topo [B,A,E] (outputs, in place).
+    """
     n_b, n_a = view_dir.shape
     co = np.empty(width)
     so = np.empty(width)
@@ -418,28 +534,17 @@ def overlap_kernel(pos, n_agents, radius, pair, contact):
 # -- fused kernels (fast.py) -------------------------------------------------------------------
 # A whole step or reset of every env in one call: kinematics, contacts, rewards/info, camera,
 # OWC links and the T-step history of each env, written into caller-owned output blocks
-# (outputs.OutputPool). They give the numbers of the unfused numba path bit for bit where no
-# trig differs (tests/test_sim_fast.py).
-#
-# Argument groups (tuples, so the signatures stay readable):
-#     st     (pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, cont_o, ever_i, ever_o):
-#            state in -> state out (may be the same arrays)
-#     consts (radius [E], pair [A,E], push [A,E], palette [E+1,3] (row E: background black),
-#            max_dist [A], can_comm [A])
-#     params (co [W], so [W], ipar int64 [task, comm, iterations, max_steps, T],
-#            fpar float64 [fov, cos(rx_fov/2), max_range^2, field half size],
-#            f32par float32 [cover threshold, frame success probability,
-#                   collision penalty])
-#     outs   the history fields (scans, topology, heard, comm_pos, comm_dir) of the output
-#            block: flat 1-D views of C-contiguous [L, B, A, ...] ring buffers (L slots)
-#     kk     the new observation is slots kk..kk+T-1 of outs (its newest kk+T-1) and index
-#            kk of the per-step outputs (now, res)
-#     hist   the same five fields of the block holding the previous observation
-#     pk     the previous observation is slots pk..pk+T-1 of hist
-#     now    (pos [K,B,A,2], view_dir [K,B,A], self_topology [K,B,A,E]) of the new observation,
-#            flat 1-D views like outs
-#     res    (reward [K,B,A], done [K,B], info f [K,B], info f2 [K,B], info flag [K,B])
-#     scr    (cs [B,A,2] float32, lnk [B,A,A] bool): scratch the caller allocates
+# (outputs.OutputPool). Arguments (NamedTuples above):
+#     st      State: in -> out
+#     consts  Consts; params Params; task TaskKernels (the scenario's reward)
+#     outs    Ring of the output block; the new observation is slots kk..kk+T-1 of it (its
+#             newest kk+T-1) and index kk of the per-step outputs (now, res)
+#     hist    Ring of the block holding the previous observation, which is its slots
+#             pk..pk+T-1
+#     now     Now; res Results
+#     cs, lnk scratch (_scratch)
+#     hits    [B, A, W] int16, entity index each pixel sees (E: background)
+#     draw    [B, A, A] float32 uniform draws for the BER of "owc" links ([0, 0, 0]: none)
 #
 # The history is a ring buffer: a step writes one new slot, the older T-1 are the previous
 # steps' (copied only at kk = 0, the first step of a block), so a step writes a third of the
@@ -449,7 +554,7 @@ def overlap_kernel(pos, n_agents, radius, pair, contact):
 # The ``*_par`` kernels split the envs into chunks of ``CHUNK`` over numba's threads (prange);
 # the serial ones go through the envs in chunks of SERIAL_CHUNK, each stage over a chunk at a
 # time (its data stays in cache). Envs are independent, so every number is the same on any
-# thread count (tests).
+# thread count (tests). Arguments of a prange body must be flat (no tuple inside a tuple).
 PI32 = np.float32(math.pi)
 TWO_PI32 = np.float32(2 * math.pi)
 CHUNK = 16  # envs per parallel task: enough that handing one to a thread costs little
@@ -474,8 +579,11 @@ def _q_angle(d):
 @njit(cache=True)
 def _copy_range(b0, b1, st):
     """State in -> out of envs b0..b1-1, for the fields whose out is a new array (fast.py
-    hands the same array as in and out where the state is updated in place)."""
-    pos_i, pos_o, dir_i, dir_o, steps_i, steps_o, cont_i, cont_o, ever_i, ever_o = st
+    hands the same array as in and out where the state is updated in place).
+    """
+    pos_i, pos_o, dir_i, dir_o = st.pos_in, st.pos_out, st.dir_in, st.dir_out
+    steps_i, steps_o, cont_i, cont_o = st.steps_in, st.steps_out, st.contact_in, st.contact_out
+    ever_i, ever_o = st.ever_in, st.ever_out
     for b in range(b0, b1):
         if pos_i.ctypes.data != pos_o.ctypes.data:
             for e in range(pos_i.shape[1]):
@@ -499,7 +607,8 @@ def _slots_range(b0, b1, out, hist, run, modes, n_t, n_b, kk, pk):
     newest slot of out (kk + T - 1) is written already. modes [B] per env:
     0 (push): at kk = 0 (a fresh block) slots 0..T-2 <- hist slots pk+1..pk+T-1; at kk > 0
     earlier steps wrote them. 1 (fill): slots kk..kk+T-2 <- the newest.
-    2 (keep): slots kk..kk+T-1 <- hist slots pk..pk+T-1."""
+    2 (keep): slots kk..kk+T-1 <- hist slots pk..pk+T-1.
+    """
     tl = n_t - 1
     urun = np.uint64(run)  # unsigned flat indices (see _sense_range): a copy is a memcpy
     for b in range(b0, b1):
@@ -530,11 +639,13 @@ def _slots_range(b0, b1, out, hist, run, modes, n_t, n_b, kk, pk):
 def _frame_range(b0, b1, pos, vdir, lnk, comm, can_comm, draw, p_ok, o_stopo, outs, now, kk,
                  n_t):
     """Links (comm "full" / "none", or the BER of "owc": lnk [B,A,A] holds the OWC links
-    then), then the frame of envs b0..b1-1 (pos [B,E,2], vdir [B,A]) in the newest slot:
+    then), then the frame of envs b0..b1-1 (pos [B,E,2], vdir [B,A]; outs Ring, now Now,
+    o_stopo = now.self_topology, p_ok Params.frame_ok) in the newest slot:
     heard, V (own row S_i, rows of agents heard S_j, zero rows else), comm_pos / comm_dir
-    (own row exact, others as their beacon carried them), and pos / view_dir now."""
-    o_scans, o_topo, o_heard, o_cpos, o_cdir = outs
-    o_pos, o_dir = now[0], now[1]
+    (own row exact, others as their beacon carried them), and pos / view_dir now.
+    """
+    o_topo, o_heard, o_cpos, o_cdir = outs.topology, outs.heard, outs.comm_pos, outs.comm_dir
+    o_pos, o_dir = now.pos, now.view_dir
     n_b, n_a = vdir.shape
     n_e = pos.shape[1]
     zero = np.float32(0.0)
@@ -542,7 +653,7 @@ def _frame_range(b0, b1, pos, vdir, lnk, comm, can_comm, draw, p_ok, o_stopo, ou
     qx, qy, qd = np.empty(n_a, np.float32), np.empty(n_a, np.float32), \
         np.empty(n_a, np.float32)
     for b in range(b0, b1):
-        if comm == 1:
+        if comm == COMM_OWC:
             if draw.shape[0] > 0:
                 for i in range(n_a):
                     for j in range(n_a):
@@ -551,7 +662,8 @@ def _frame_range(b0, b1, pos, vdir, lnk, comm, can_comm, draw, p_ok, o_stopo, ou
         else:
             for i in range(n_a):
                 for j in range(n_a):
-                    lnk[b, i, j] = i == j or (comm == 0 and can_comm[i] and can_comm[j])
+                    lnk[b, i, j] = i == j or (comm == COMM_FULL and can_comm[i]
+                                              and can_comm[j])
         for j in range(n_a):  # what j's beacon carries, for each j another agent hears
             for i in range(n_a):
                 if i != j and lnk[b, i, j]:
@@ -590,43 +702,43 @@ def _frame_range(b0, b1, pos, vdir, lnk, comm, can_comm, draw, p_ok, o_stopo, ou
 
 @njit(cache=True)
 def _observe_range(b0, b1, modes, pos, vdir, consts, params, draw, hits, hist, pk, outs, now,
-                   kk, scr):
+                   kk, cs, lnk):
     """Camera, links, frame and history of envs b0..b1-1 (pos [B,E,2], vdir [B,A] their new
-    state, scr[0] = cs their cos / sin). modes [B]: 0 push (drop the oldest slot of hist),
+    state, cs their cos / sin). modes [B]: 0 push (drop the oldest slot of hist),
     1 fill (T copies of the new frame), 2 keep (history slots copied unchanged from hist;
-    only pos / dir / S are new)."""
-    radius, _, _, palette, _, can_comm = consts
-    co, so, ipar, fpar, f32par = params
-    cs, lnk = scr
+    only pos / dir / S are new).
+    """
+    radius, palette, can_comm = consts.radius, consts.palette, consts.can_comm
     n_b, n_a = vdir.shape
     n_e, width = radius.shape[0], hits.shape[2]
-    comm, n_t = ipar[1], ipar[4]
+    comm, n_t = params.comm, params.history
     sw = width * 3
-    _sense_range(b0, b1, pos, cs, pos, radius, fpar[0], co, so, hits, now[2],
-                 kk * n_b * n_a * n_e, outs[0], (kk + n_t - 1) * n_b * n_a * sw, palette)
-    if comm == 1:
-        _owc_range(b0, b1, pos, cs, pos, radius, can_comm, fpar[1], fpar[2], lnk)
-    _frame_range(b0, b1, pos, vdir, lnk, comm, can_comm, draw, f32par[1], now[2], outs, now,
-                 kk, n_t)
+    _sense_range(b0, b1, pos, cs, pos, radius, params.fov, params.pixel_cos, params.pixel_sin,
+                 hits, now.self_topology, kk * n_b * n_a * n_e, outs.scans,
+                 (kk + n_t - 1) * n_b * n_a * sw, palette)
+    if comm == COMM_OWC:
+        _owc_range(b0, b1, pos, cs, pos, radius, can_comm, params.rx_cos_half,
+                   params.max_range2, lnk)
+    _frame_range(b0, b1, pos, vdir, lnk, comm, can_comm, draw, params.frame_ok,
+                 now.self_topology, outs, now, kk, n_t)
     aa = n_a * n_a
-    _slots_range(b0, b1, outs[0], hist[0], n_a * sw, modes, n_t, n_b, kk, pk)
-    _slots_range(b0, b1, outs[1], hist[1], aa * n_e, modes, n_t, n_b, kk, pk)
-    _slots_range(b0, b1, outs[2], hist[2], aa, modes, n_t, n_b, kk, pk)
-    _slots_range(b0, b1, outs[3], hist[3], aa * 2, modes, n_t, n_b, kk, pk)
-    _slots_range(b0, b1, outs[4], hist[4], aa, modes, n_t, n_b, kk, pk)
+    _slots_range(b0, b1, outs.scans, hist.scans, n_a * sw, modes, n_t, n_b, kk, pk)
+    _slots_range(b0, b1, outs.topology, hist.topology, aa * n_e, modes, n_t, n_b, kk, pk)
+    _slots_range(b0, b1, outs.heard, hist.heard, aa, modes, n_t, n_b, kk, pk)
+    _slots_range(b0, b1, outs.comm_pos, hist.comm_pos, aa * 2, modes, n_t, n_b, kk, pk)
+    _slots_range(b0, b1, outs.comm_dir, hist.comm_dir, aa, modes, n_t, n_b, kk, pk)
 
 
 @njit(cache=True)
-def _step_range(b0, b1, action, st, consts, params, hist, pk, modes, outs, now, res, kk,
-                hits, draw, scr):
+def _step_range(b0, b1, action, st, consts, params, task, hist, pk, modes, outs, now, res, kk,
+                hits, draw, cs, lnk):
     """BatchedEnv.step of envs b0..b1-1: action [B,A,2] (theta rad, s m)."""
-    _, pos_o, _, dir_o, steps_i, steps_o, _, cont_o, _, ever_o = st
-    radius, pair, push, _, max_dist, _ = consts
-    ipar, fpar, f32par = params[2], params[3], params[4]
-    o_rew, o_done, o_f, o_f2, o_b = res
-    cs = scr[0]
+    pos_o, dir_o, steps_i, steps_o = st.pos_out, st.dir_out, st.steps_in, st.steps_out
+    cont_o, ever_o = st.contact_out, st.ever_out
+    radius, pair, push, max_dist = consts.radius, consts.pair, consts.push, consts.max_dist
+    o_done = res.done
     n_a = dir_o.shape[1]
-    task, iters, max_steps = ipar[0], ipar[2], ipar[3]
+    iters, max_steps = params.contact_iterations, params.max_steps
     _copy_range(b0, b1, st)
     for b in range(b0, b1):
         for i in range(n_a):  # turn to theta (wrapped into [-pi, pi)), then move s
@@ -646,16 +758,19 @@ def _step_range(b0, b1, action, st, consts, params, hist, pk, modes, outs, now, 
         steps_o[b] = steps_i[b] + 1
         o_done[kk, b] = steps_o[b] >= max_steps
     _overlap_range(b0, b1, pos_o, n_a, radius, pair, cont_o)
-    _contact_envs(np.arange(b0, b1), pos_o, n_a, radius, pair, push, iters, fpar[3])
-    _reward_range(b0, b1, task, pos_o, cont_o, n_a, f32par[0], f32par[2], ever_o, kk, o_rew,
-                  o_f, o_f2, o_b)
+    _contact_envs(np.arange(b0, b1), pos_o, n_a, radius, pair, push, iters, params.half_size)
+    task.reward(np.int64(b0), np.int64(b1), pos_o, cont_o, ever_o, np.int64(kk),
+                params.cover_threshold, params.collision_penalty, res.reward, res.success,
+                res.metric, res.flag)
     _observe_range(b0, b1, modes, pos_o, dir_o, consts, params, draw, hits, hist, pk, outs,
-                   now, kk, scr)
+                   now, kk, cs, lnk)
 
 
 @njit(cache=True)
 def _scratch(n_b, n_a):
-    """(cs [B,A,2] float32, lnk [B,A,A] bool): the fused kernels' per-env scratch."""
+    """The fused kernels' per-env scratch: cs [B,A,2] float32 (cos / sin of the view
+    directions) and lnk [B,A,A] bool (OWC links before the frame).
+    """
     return np.empty((n_b, n_a, 2), np.float32), np.empty((n_b, n_a, n_a), np.bool_)
 
 
@@ -666,35 +781,35 @@ def _step_modes(n_b, fill_all):
 
 
 @njit(cache=True)
-def step_kernel(action, st, consts, params, hist, pk, fill_all, outs, now, res, kk,
+def step_kernel(action, st, consts, params, task, hist, pk, fill_all, outs, now, res, kk,
                 hits, draw):
     """One step of every env on the calling thread (see _step_range)."""
     n_b, n_a = action.shape[0], action.shape[1]
-    scr, modes = _scratch(n_b, n_a), _step_modes(n_b, fill_all)
+    (cs, lnk), modes = _scratch(n_b, n_a), _step_modes(n_b, fill_all)
     for c in range((n_b + SERIAL_CHUNK - 1) // SERIAL_CHUNK):
         _step_range(c * SERIAL_CHUNK, min(n_b, (c + 1) * SERIAL_CHUNK), action, st, consts,
-                    params, hist, pk, modes, outs, now, res, kk, hits, draw, scr)
+                    params, task, hist, pk, modes, outs, now, res, kk, hits, draw, cs, lnk)
 
 
 @njit(cache=True, parallel=True)
-def step_kernel_par(action, st, consts, params, hist, pk, fill_all, outs, now, res,
-                    kk, hits, draw):
+def step_kernel_par(action, st, consts, params, task, hist, pk, fill_all, outs, now, res, kk,
+                    hits, draw):
     """step_kernel with the envs split over numba's threads."""
     n_b, n_a = action.shape[0], action.shape[1]
-    scr, modes = _scratch(n_b, n_a), _step_modes(n_b, fill_all)
+    (cs, lnk), modes = _scratch(n_b, n_a), _step_modes(n_b, fill_all)
     for c in prange((n_b + CHUNK - 1) // CHUNK):
-        _step_range(c * CHUNK, min(n_b, (c + 1) * CHUNK), action, st, consts, params, hist,
-                    pk, modes, outs, now, res, kk, hits, draw, scr)
+        _step_range(c * CHUNK, min(n_b, (c + 1) * CHUNK), action, st, consts, params, task,
+                    hist, pk, modes, outs, now, res, kk, hits, draw, cs, lnk)
 
 
 @njit(cache=True)
-def _reset_place(place, idx, u, lo, scale, st, consts, params):
+def _reset_place(place, idx, u, placement, st, consts, params):
     """Copy the state, then (place) put envs idx [n] where the uniform draws u say (the
     scenario's order: agents [n,A,2], each fixed entity [n,2], view directions [n,A]; value
-    lo + scale * u, lo/scale [E + 1], last = view direction) and run their contact passes."""
-    pos_o, dir_o = st[1], st[3]
-    radius, pair, push = consts[0], consts[1], consts[2]
-    ipar, fpar = params[2], params[3]
+    low + span * u from the Placement) and run their contact passes.
+    """
+    pos_o, dir_o = st.pos_out, st.dir_out
+    lo, scale = placement.low, placement.span
     n_b, n_a = dir_o.shape
     n_e = pos_o.shape[1]
     _copy_range(0, n_b, st)
@@ -715,14 +830,15 @@ def _reset_place(place, idx, u, lo, scale, st, consts, params):
         for i in range(n_a):
             dir_o[idx[r], i] = lo[n_e] + scale[n_e] * u[off + r * n_a + i]
     # only the envs placed anew: the others must not move
-    _contact_envs(idx, pos_o, n_a, radius, pair, push, ipar[2], fpar[3])
+    _contact_envs(idx, pos_o, n_a, consts.radius, consts.pair, consts.push,
+                  params.contact_iterations, params.half_size)
 
 
 @njit(cache=True)
 def _reset_range(b0, b1, st, consts, params, modes, mask, hist, pk, outs, now, kk, hits,
-                 draw, scr):
+                 draw, cs, lnk):
     """Observation of envs b0..b1-1 after a reset of the envs in mask [B] bool."""
-    pos_o, dir_o, steps_o, cont_o, ever_o = st[1], st[3], st[5], st[7], st[9]
+    dir_o, steps_o, cont_o, ever_o = st.dir_out, st.steps_out, st.contact_out, st.ever_out
     for b in range(b0, b1):
         if mask[b]:
             steps_o[b] = 0
@@ -730,15 +846,16 @@ def _reset_range(b0, b1, st, consts, params, modes, mask, hist, pk, outs, now, k
             for i in range(cont_o.shape[1]):
                 for m in range(cont_o.shape[2]):
                     cont_o[b, i, m] = False
-    _view_cs(b0, b1, dir_o, scr[0])
-    _observe_range(b0, b1, modes, pos_o, dir_o, consts, params, draw, hits, hist, pk, outs,
-                   now, kk, scr)
+    _view_cs(b0, b1, dir_o, cs)
+    _observe_range(b0, b1, modes, st.pos_out, dir_o, consts, params, draw, hits, hist, pk,
+                   outs, now, kk, cs, lnk)
 
 
 @njit(cache=True)
 def _reset_modes(mask, fill_all):
     """modes [B] of a reset: 1 (fill) for the envs reset (or all, with no previous
-    observation), else 2 (keep)."""
+    observation), else 2 (keep).
+    """
     modes = np.empty(mask.shape[0], np.int64)
     for b in range(mask.shape[0]):
         modes[b] = 1 if (fill_all or mask[b]) else 2
@@ -746,24 +863,26 @@ def _reset_modes(mask, fill_all):
 
 
 @njit(cache=True)
-def reset_kernel(place, idx, u, lo, scale, st, consts, params, mask, fill_all, hist, pk,
+def reset_kernel(place, idx, u, placement, st, consts, params, mask, fill_all, hist, pk,
                  outs, now, kk, hits, draw):
-    """Reset of the envs in mask (BatchedEnv.reset / _after_reset on the numba path)."""
-    _reset_place(place, idx, u, lo, scale, st, consts, params)
+    """Reset of the envs in mask (BatchedEnv.reset / reset_world_at on the numba backend):
+    place, idx [n] int64, u [n * draws] float32 as in _reset_place.
+    """
+    _reset_place(place, idx, u, placement, st, consts, params)
     n_b = mask.shape[0]
-    scr, modes = _scratch(n_b, st[3].shape[1]), _reset_modes(mask, fill_all)
+    (cs, lnk), modes = _scratch(n_b, st.dir_out.shape[1]), _reset_modes(mask, fill_all)
     for c in range((n_b + SERIAL_CHUNK - 1) // SERIAL_CHUNK):
         _reset_range(c * SERIAL_CHUNK, min(n_b, (c + 1) * SERIAL_CHUNK), st, consts, params,
-                     modes, mask, hist, pk, outs, now, kk, hits, draw, scr)
+                     modes, mask, hist, pk, outs, now, kk, hits, draw, cs, lnk)
 
 
 @njit(cache=True, parallel=True)
-def reset_kernel_par(place, idx, u, lo, scale, st, consts, params, mask, fill_all, hist, pk,
+def reset_kernel_par(place, idx, u, placement, st, consts, params, mask, fill_all, hist, pk,
                      outs, now, kk, hits, draw):
     """reset_kernel with the observations split over numba's threads."""
-    _reset_place(place, idx, u, lo, scale, st, consts, params)
+    _reset_place(place, idx, u, placement, st, consts, params)
     n_b = mask.shape[0]
-    scr, modes = _scratch(n_b, st[3].shape[1]), _reset_modes(mask, fill_all)
+    (cs, lnk), modes = _scratch(n_b, st.dir_out.shape[1]), _reset_modes(mask, fill_all)
     for c in prange((n_b + CHUNK - 1) // CHUNK):
         _reset_range(c * CHUNK, min(n_b, (c + 1) * CHUNK), st, consts, params, modes, mask,
-                     hist, pk, outs, now, kk, hits, draw, scr)
+                     hist, pk, outs, now, kk, hits, draw, cs, lnk)

@@ -39,7 +39,9 @@ class Observation:
     RGB in [0, 1] by default; with EnvConfig.scan_dtype = "uint8" it is uint8 0..255, the
     same colours exactly (every palette value is k/255: uint8 / 255 in float32 gives the float
     scan bit for bit). A consumer that needs floats converts where it uses them
-    (owc_policy.learning.features.scan_input)."""
+    (owc_policy.learning.features.scan_input).
+    """
+
     scans: torch.Tensor          # [B, A, T, W, 3] RGB: float32 in [0, 1], or uint8 0..255
     pos: torch.Tensor            # [B, A, 2] m, own position
     view_dir: torch.Tensor       # [B, A] rad, own view direction
@@ -56,7 +58,8 @@ class Observation:
 def frame_fields(scan: torch.Tensor, pos: torch.Tensor, view_dir: torch.Tensor,
                  self_topo: torch.Tensor, heard: torch.Tensor) -> Tuple[torch.Tensor, ...]:
     """One step's per-agent frame: scan [B,A,W,3], pos [B,A,2], dir [B,A], S [B,A,M],
-    heard [B,A,A] -> (scan, V [B,A,A,M], heard, comm_pos [B,A,A,2], comm_dir [B,A,A])."""
+    heard [B,A,A] -> (scan, V [B,A,A,M], heard, comm_pos [B,A,A,2], comm_dir [B,A,A]).
+    """
     h = heard.to(torch.float32)
     topo = h[..., None] * self_topo[:, None, :, :]
     q_pos, q_dir = quantize_message(pos, view_dir)

@@ -1,4 +1,4 @@
-"""OutputPool: the memory the fused path (fast.py) writes its results into.
+"""OutputPool: the memory the numba backend (fast.py) writes its results into.
 
 Returned tensors are fresh in the sense that matters to a caller that keeps them (a replay
 buffer, the ROS twin): nothing a step or reset returns is written again later. Making new
@@ -37,7 +37,8 @@ def _uses(t: torch.Tensor) -> int:
 def steps_per_block(specs: Sequence[Tuple[tuple, torch.dtype, bool]], history: int,
                     episode: int) -> int:
     """K for these fields: about BLOCK_BYTES a block, within [MIN_K, MAX_K], and no more than
-    an episode of ``episode`` steps plus its reset needs (a reset starts a new block)."""
+    an episode of ``episode`` steps plus its reset needs (a reset starts a new block).
+    """
     per_step = 0
     for shape, dtype, ring in specs:
         n = int(np.prod(shape)) * torch.empty((), dtype=dtype).element_size()
@@ -47,7 +48,8 @@ def steps_per_block(specs: Sequence[Tuple[tuple, torch.dtype, bool]], history: i
 
 class OutputPool:
     """Blocks of output tensors. specs: (shape of one step's tensor, dtype, ring) per field;
-    a ring field's shape is [B, A, T, ...] (T = history on axis 2), stored [L, B, A, ...]."""
+    a ring field's shape is [B, A, T, ...] (T = history on axis 2), stored [L, B, A, ...].
+    """
 
     def __init__(self, specs: Sequence[Tuple[tuple, torch.dtype, bool]], k: int,
                  history: int) -> None:
@@ -90,7 +92,8 @@ class OutputPool:
 
     def step_views(self, k: int) -> tuple:
         """Step k's tensor of every field (made for the whole block at once: one unbind per
-        field; K is at most an episode, so a block's views are all used)."""
+        field; K is at most an episode, so a block's views are all used).
+        """
         if self.views is None:
             self.views = list(zip(*[s.unbind(0) for s in self.stepped]))
         return self.views[k]

@@ -36,7 +36,7 @@ class OwcParallelEnv(ParallelEnv):
         self.render_mode = render_mode
         self.cfg = dataclasses.replace(cfg, batch_size=1)
         self.env = make_env(self.cfg)
-        self.possible_agents = [n for n in self.env.entity_names[:self.env.n_agents]]
+        self.possible_agents = list(self.env.entity_names[:self.env.n_agents])
         self.agents = list(self.possible_agents)
         a, m, t, w = self.env.n_agents, self.env.n_entities, self.cfg.history, self.cfg.scan_width
         box = lambda shape, lo=-np.inf, hi=np.inf: spaces.Box(lo, hi, shape, np.float32)  # noqa
@@ -97,7 +97,7 @@ class OwcParallelEnv(ParallelEnv):
         trunc = bool(done[0])
         inf = {k: float(v[0]) for k, v in info.items()}
         out = (self._split(obs), {n: float(reward[0, i]) for i, n in enumerate(names)},
-               {n: False for n in names}, {n: trunc for n in names},
+               dict.fromkeys(names, False), {n: trunc for n in names},
                {n: dict(inf) for n in names})
         if trunc:
             self.agents = []
@@ -115,5 +115,5 @@ class OwcParallelEnv(ParallelEnv):
 
 def parallel_env(render_mode: Optional[str] = None, max_cycles: Optional[int] = None,
                  **options) -> OwcParallelEnv:
-    """PettingZoo-style constructor: parallel_env(task="predator_prey", comm="owc", ...)."""
+    """PettingZoo-style constructor of OwcParallelEnv; options are EnvConfig's (task, comm, ...)."""
     return OwcParallelEnv(render_mode=render_mode, max_cycles=max_cycles, **options)

@@ -17,10 +17,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from matplotlib.patches import Circle, Wedge  # noqa: E402
 from PIL import Image  # noqa: E402
+from matplotlib.patches import Circle, Wedge  # noqa: E402
 
-from .config import COMM_MODES, TASKS, EnvConfig  # noqa: E402
+from .config import COMM_MODES, EnvConfig, TASKS  # noqa: E402
 from .env import BatchedEnv, make_env  # noqa: E402
 
 
@@ -45,8 +45,8 @@ def draw_frame(env: BatchedEnv, obs, step: int, b: int = 0) -> np.ndarray:
     for i in range(a):  # delivered links, Tx j -> Rx i
         for j in range(a):
             if i != j and heard[i, j]:
-                ax.annotate("", pos[i], pos[j], arrowprops=dict(arrowstyle="->", color="w",
-                                                                 lw=0.8, ls="--"))
+                arrow = {"arrowstyle": "->", "color": "w", "lw": 0.8, "ls": "--"}
+                ax.annotate("", pos[i], pos[j], arrowprops=arrow)
     ax.set_title(f"{env.cfg.task} / {env.cfg.comm}  step {step}", fontsize=9)
     ax.tick_params(labelsize=7)
     scans = obs.scans[b, :, -1].numpy()  # [A, W, 3]

@@ -3,6 +3,9 @@
 The world holds physics only; scenarios compute rewards and metrics from its state.
 Entities are circles in a fixed order: agents (good first, then adversaries), landmarks,
 obstacles. Landmarks and obstacles never move.
+
+Its methods are the torch reference's physics (backend.TorchBackend); the numba backend (fast.py)
+runs the same physics in its kernels on the same state (World's StateFields).
 """
 from __future__ import annotations
 
@@ -11,8 +14,6 @@ from dataclasses import dataclass
 from typing import List
 
 import torch
-
-from . import kernels
 
 # 6 levels per channel (multiples of 51/255): exact through uint8 images.
 _GOOD = [(255, 0, 0), (0, 255, 0), (0, 0, 255), (255, 255, 0), (0, 255, 255), (255, 0, 255),
@@ -42,7 +43,7 @@ def make_palette(kinds: List[str]) -> torch.Tensor:
 class StateField:
     """A torch-tensor attribute of the simulation state (World.pos, Scenario.ever, ...).
 
-    Callers get and set torch tensors exactly as with a plain attribute. The fused numba path
+    Callers get and set torch tensors exactly as with a plain attribute. The numba backend
     (fast.py) keeps the value as a numpy array instead and updates it in place; the tensor
     is then made (zero-copy, ``torch.from_numpy``) only when someone reads the attribute, and
     an array that was handed out that way is never written again (the next step writes a new
@@ -74,6 +75,7 @@ class StateField:
 @dataclass
 class EntitySpec:
     """What a scenario declares: one row per entity, fixed order."""
+
     names: List[str]
     kinds: List[str]          # good | adversary | landmark | obstacle
     radius: List[float]       # m
@@ -83,6 +85,7 @@ class EntitySpec:
 
 class World:
     """State of B environments. Shapes: B envs, A agents, E entities."""
+
     pos = StateField()       # [B, E, 2] m
     view_dir = StateField()  # [B, A] rad
     steps = StateField()     # [B] long
@@ -97,7 +100,6 @@ class World:
         self.batch_size = batch_size
         self.half_size = half_size  # field is [-L, L]^2 m
         self.contact_iterations = contact_iterations
-        self.use_numba = False  # the env switches the numba kernels on (CPU only)
         self.device = device
         self.radius = torch.tensor(spec.radius, dtype=torch.float32, device=device)  # [E] m
         self.collide = torch.tensor(spec.collide, dtype=torch.bool, device=device)  # [E]
@@ -136,17 +138,16 @@ class World:
         step = torch.stack([torch.cos(theta) * s, torch.sin(theta) * s], -1)
         proposed = self.pos.clone()
         proposed[:, :self.n_agents] += step
-        if self.use_numba:
-            contact = torch.empty(self.batch_size, self.n_agents, self.n_entities,
-                                  dtype=torch.bool)
-            kernels.overlap_kernel(proposed.numpy(), self.n_agents, self.radius.numpy(),
-                                   self._pair.numpy(), contact.numpy())
-            self.contact = contact
-        else:
-            self.contact = self._overlap(proposed)[0] > 0
+        self.contact = self.touching(proposed)
         self.pos = self.resolve_contacts(proposed)
         self.view_dir = theta
         self.steps = self.steps + 1
+
+    def touching(self, pos: torch.Tensor) -> torch.Tensor:
+        """[B, A, E] bool: agent i overlaps entity m at positions pos [B, E, 2] m (contact
+        pairs only).
+        """
+        return self._overlap(pos)[0] > 0
 
     def _overlap(self, pos: torch.Tensor):
         """Overlap depth [B, A, E] m (0 if apart) and unit normals [B, A, E, 2] m -> i."""
@@ -163,10 +164,6 @@ class World:
         """A few Jacobi passes of pairwise separation, then clamp agents into the field."""
         a, lim = self.n_agents, self.half_size
         pos = pos.clone()
-        if self.use_numba:
-            kernels.contact_kernel(pos.numpy(), a, self.radius.numpy(), self._pair.numpy(),
-                                   self._push.numpy(), self.contact_iterations, lim)
-            return pos
         for _ in range(self.contact_iterations):
             depth, normal = self._overlap(pos)
             shift = ((depth * self._push)[..., None] * normal).sum(2)  # [B, A, 2] m
