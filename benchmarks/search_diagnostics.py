@@ -76,7 +76,7 @@ def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
     angles = candidate_angles(cfg.n_directions)
     chosen = {}
 
-    def override(f, g, hist, hist_g, return_scores=False):
+    def override(f, g, hist, hist_g, return_scores=False, aim="view"):
         if mode == "oracle":
             return chosen["bins"].reshape(-1)
         s = chosen["views"].reshape(hist.shape[0], angles.numel(), -1)  # [N, K, M]
