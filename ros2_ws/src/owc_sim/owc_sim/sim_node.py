@@ -81,8 +81,14 @@ class SimNode(Node):
 
     # -- outputs ---------------------------------------------------------------------
     def carry_out(self, out: Out) -> None:
+        log = self.get_logger()
         for level, text in out.log:
-            getattr(self.get_logger(), level)(text)
+            # one call site per severity: rclpy refuses a second severity from the same line
+            # ("Logger severity cannot be changed between calls"), which dropped a stop command
+            if level == "warn":
+                log.warn(text)
+            else:
+                log.info(text)
         if out.diagnostics:
             self.guard.publish()
         for a in out.actions:
