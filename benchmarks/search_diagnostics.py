@@ -18,7 +18,6 @@ policy sees only what it always sees. Last stdout line: one JSON object.
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import math
 import os
@@ -40,14 +39,12 @@ MODES = ("search", "true_view", "oracle")
 
 
 def assigned_bearing(pos: torch.Tensor, a: int):
-    """(bearing [B, A] rad, distance [B, A] m, landmark index [B, A]) of each agent's landmark
-    in the best one-to-one assignment (agents first in pos [B, E, 2])."""
-    perms = torch.tensor(list(itertools.permutations(range(a))))       # [P, A]
-    d = torch.cdist(pos[:, :a], pos[:, a:2 * a])                        # [B, A, L]
-    cost = d[:, torch.arange(a)[None], perms].sum(-1)                   # [B, P]
-    lm = perms[cost.argmin(1)]                                          # [B, A]
+    """(bearing [B, A] rad, distance [B, A] m) of each agent's landmark in the best one-to-one
+    assignment (agents first in pos [B, E, 2]; the matching of g's label)."""
+    from owc_policy.learning.learners import best_assignment
+    lm = best_assignment(pos[:, :a], pos[:, a:2 * a])                   # [B, A]
     vec = pos[:, a:][torch.arange(pos.shape[0])[:, None], lm] - pos[:, :a]
-    return torch.atan2(vec[..., 1], vec[..., 0]), vec.norm(dim=-1), lm
+    return torch.atan2(vec[..., 1], vec[..., 0]), vec.norm(dim=-1)
 
 
 def true_views(pos, radius, view_dir, angles, fov, a):
@@ -95,7 +92,7 @@ def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
         errors = []
         for _ in range(cfg.max_steps):
             pos = env.world.pos
-            bear, dist, _ = assigned_bearing(pos, a)
+            bear, dist = assigned_bearing(pos, a)
             rel = torch.remainder(bear - obs.view_dir + math.pi, 2 * math.pi) - math.pi
             chosen["bins"] = angle_to_bin(rel, cfg.n_directions)
             chosen["views"] = true_views(pos, radius, obs.view_dir, angles, fov, a)

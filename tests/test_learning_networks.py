@@ -57,7 +57,7 @@ def test_encoder_and_heads_shapes():
     si, st, cm = obs_vectors(random_obs(), None, A)
     assert si.shape == (B, A, 9, W) and st.shape == (B, A, 4 + A)
     assert cm.shape == (B, A, T * A * (5 + M))
-    f_in = pol.f_input(torch.cat([st, cm], -1), random_obs().scans)
+    f_in, _ = pol.vc_inputs(st, cm, range(A), random_obs().scans)
     assert f_in.shape == (B, A, 4 + A + T * A * (5 + M) + T * M * 3)
     assert t.f(f_in).shape == (B, A, 36, M)
 

@@ -1,6 +1,7 @@
 """owc_policy.learning: few-hundred-step smoke training of every algorithm on the real env,
 seeded reproducibility, resume, evaluate, and the CLI entry points."""
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -131,14 +132,19 @@ def test_uint8_env_scans_train_exactly_as_float_ones(tmp_path, monkeypatch):
     assert w8.keys() == w32.keys() and all(torch.equal(w8[k], w32[k]) for k in w8)
 
 
+def train_tiny_vc(tmp_path) -> Path:
+    """A 160-step MADDPG + vc run through the CLI; its checkpoint directory."""
+    train_main(["--steps", "160", "--num-envs", "8", "--learning-starts", "80", "--batch-size",
+                "32", "--mlp-hidden", "32", "--fg-hidden", "32", "--conv-filters", "8",
+                "--runs-dir", str(tmp_path), "--progress", "false", "--name", "vc",
+                "--final-eval-episodes", "0"])
+    return tmp_path / "vc" / "checkpoint"
+
+
 def test_eval_can_aim_the_search_at_the_entity(tmp_path):
     """--vc-aim overrides where a vc checkpoint's search turns (acting only), and says so."""
-    args = ["--steps", "160", "--num-envs", "8", "--learning-starts", "80", "--batch-size",
-            "32", "--mlp-hidden", "32", "--fg-hidden", "32", "--conv-filters", "8",
-            "--runs-dir", str(tmp_path), "--progress", "false", "--name", "vc",
-            "--final-eval-episodes", "0"]
-    train_main(args)
-    common = ["--checkpoint", str(tmp_path / "vc" / "checkpoint"), "--episodes", "16",
+    src = train_tiny_vc(tmp_path)
+    common = ["--checkpoint", str(src), "--episodes", "16",
               "--batch-size", "16", "--progress", "false"]
     assert eval_main(common)["vc_aim"] == "view"          # as trained
     assert eval_main(common + ["--vc-aim", "entity"])["vc_aim"] == "entity"
@@ -147,15 +153,11 @@ def test_eval_can_aim_the_search_at_the_entity(tmp_path):
 
 
 def test_export_can_set_the_search_aim_of_the_copy(tmp_path):
-    args = ["--steps", "160", "--num-envs", "8", "--learning-starts", "80", "--batch-size",
-            "32", "--mlp-hidden", "32", "--fg-hidden", "32", "--conv-filters", "8",
-            "--runs-dir", str(tmp_path), "--progress", "false", "--name", "vc",
-            "--final-eval-episodes", "0"]
-    train_main(args)
-    dst = ckpt.export(tmp_path / "vc" / "checkpoint", tmp_path / "ship", vc_aim="entity")
+    src = train_tiny_vc(tmp_path)
+    dst = ckpt.export(src, tmp_path / "ship", vc_aim="entity")
     cfg, _, pol, blob = ckpt.load(dst)
     assert cfg.vc_aim == "entity" == pol.cfg.vc_aim
     assert blob["progress"]["vc_aim_trained"] == "view"
-    ref = ckpt.load(tmp_path / "vc" / "checkpoint")[2].state_dict()
+    ref = ckpt.load(src)[2].state_dict()
     kept = {k: v for k, v in pol.state_dict().items() if ".critic." not in k}  # policy-only
     assert kept and all(torch.equal(v, ref[k]) for k, v in kept.items())  # same networks

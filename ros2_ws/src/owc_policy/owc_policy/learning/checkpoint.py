@@ -149,8 +149,8 @@ def export(src: Union[str, Path], dst: Union[str, Path], note: Optional[dict] = 
     progress.update(note or {})
     if vc_aim is not None and vc_aim != cfg.vc_aim:
         progress["vc_aim_trained"] = cfg.vc_aim
-        cfg = TrainConfig.from_dict({**asdict(cfg), "vc_aim": vc_aim})  # validated
-        policy.cfg = cfg
+        TrainConfig.from_dict({**asdict(cfg), "vc_aim": vc_aim})  # refuses a bad value
+        cfg.vc_aim = vc_aim                                       # policy.cfg is cfg
     return save(dst, cfg, spec, policy, progress=progress, policy_only=True)
 
 

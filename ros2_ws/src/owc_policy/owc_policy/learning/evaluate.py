@@ -157,8 +157,8 @@ def main(argv=None) -> dict:
     torch.set_num_threads(1)
     with user_errors("evaluate", CheckpointError):
         cfg, _, policy, _ = load(args.checkpoint)
-        if args.vc_aim is not None:  # the policy reads it from its config at every act
-            cfg.vc_aim = policy.cfg.vc_aim = args.vc_aim
+        if args.vc_aim is not None:  # policy.cfg is cfg: the policy reads it at every act
+            cfg.vc_aim = args.vc_aim
         if args.out:  # refuse an unwritable --out before the (long) evaluation, not after;
             check_writable(args.out)  # nothing is created: a file here means "done" to a grid
         res = evaluate(policy, cfg, args.episodes, args.batch_size, args.seed, args.comm,

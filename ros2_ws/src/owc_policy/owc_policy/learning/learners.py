@@ -23,6 +23,7 @@ outputs (vc: s only; base: theta and s).
 from __future__ import annotations
 
 import copy
+import functools
 import itertools
 import math
 from typing import Dict, List, Optional
@@ -89,19 +90,35 @@ def record_step(learner, policy: Policy, obs, act_info: dict, reward, prev_rewar
                        final=True)
 
 
-def matching_cost(agent_pos: torch.Tensor, landmark_pos: torch.Tensor) -> torch.Tensor:
-    """The cost of the best one-to-one assignment of agents to landmarks (A == L): the sum of
-    agent-landmark distances, minimised over the A! assignments. [..., A, 2], [..., L, 2] m
-    -> [...] m. Brute force over permutations: A! x A terms, fine up to A ~ 7.
+@functools.lru_cache(maxsize=None)
+def _permutations(a: int, device: torch.device) -> torch.Tensor:
+    """[A!, A] long: every assignment of A agents to A landmarks (built once per A, device)."""
+    return torch.tensor(list(itertools.permutations(range(a))), device=device)
+
+
+def assignment_costs(agent_pos: torch.Tensor, landmark_pos: torch.Tensor):
+    """(costs [..., A!] m, perms [A!, A]): the sum of agent-landmark distances of every
+    one-to-one assignment of agents to landmarks (A == L; agent i -> landmark perms[p, i]).
+    [..., A, 2], [..., L, 2] m. Brute force: A! x A terms, fine up to A ~ 7.
     """
     a = agent_pos.shape[-2]
     if landmark_pos.shape[-2] != a:
         raise ValueError(f"matching_cost needs as many landmarks as agents, got "
                          f"{landmark_pos.shape[-2]} and {a}")
     d = torch.cdist(agent_pos, landmark_pos.expand(*agent_pos.shape[:-2], a, 2))
-    perms = torch.tensor(list(itertools.permutations(range(a))), device=d.device)  # [P, A]
-    cost = d[..., torch.arange(a, device=d.device), perms].sum(-1)      # [..., P]
-    return cost.min(-1).values
+    perms = _permutations(a, d.device)                                  # [P, A]
+    return d[..., torch.arange(a, device=d.device), perms].sum(-1), perms
+
+
+def matching_cost(agent_pos: torch.Tensor, landmark_pos: torch.Tensor) -> torch.Tensor:
+    """The cost of the best one-to-one assignment of agents to landmarks: [...] m."""
+    return assignment_costs(agent_pos, landmark_pos)[0].min(-1).values
+
+
+def best_assignment(agent_pos: torch.Tensor, landmark_pos: torch.Tensor) -> torch.Tensor:
+    """[..., A] long: each agent's landmark in the best one-to-one assignment."""
+    costs, perms = assignment_costs(agent_pos, landmark_pos)
+    return perms[costs.argmin(-1)]
 
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -129,19 +146,18 @@ class FGTrainer:
         _, state, comm = obs_vectors(o, None, a)
         bins = buf.get("bins", row, env)
         r, pr = buf.get("reward", row, env), buf.get("prev_reward", row, env)
+        gain, known = self.reward_gain(buf, row, env, nrow, r, pr)      # [N, A]: every team
         for ti, opt in self.opts.items():
             team = self.policy.teams[ti]
             sel = team.agents
-            st, cm = state[:, sel], comm[:, sel]
-            hist_g = self.policy.g_input(st, cm, sel, o.scans[:, sel])
+            hist, hist_g = self.policy.vc_inputs(state[:, sel], comm[:, sel], sel,
+                                                 o.scans[:, sel])
             hist_g = hist_g.reshape(-1, hist_g.shape[-1])
-            hist = self.policy.f_input(torch.cat([st, cm], -1), o.scans[:, sel])
             hist = hist.reshape(hist_g.shape[0], -1)
             s_next = o2.self_topology[:, sel].reshape(-1, self.spec.n_entities)
             b = bins[:, sel].reshape(-1)
             # every sampled row has its true next row (final rows, replay.py)
             lf = f_loss(team.f, hist, b.clamp_min(0), s_next, b >= 0)
-            gain, known = self.reward_gain(buf, row, env, nrow, r, pr)
             y = (gain[:, sel] > self.cfg.delta_r).reshape(-1)
             gmask = known[:, sel].reshape(-1)
             lg = g_loss(team.g, hist_g, s_next, y, gmask)

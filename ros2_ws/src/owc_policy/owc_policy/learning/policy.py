@@ -254,21 +254,23 @@ class Policy(nn.Module):
         if any(not 0 <= ag < a for ag in agents):
             raise ValueError(f"agent indices {list(agents)} outside [0, {a})")
 
-    def f_input(self, hist: torch.Tensor, scans: torch.Tensor) -> torch.Tensor:
-        """[state, comm] (+ own-scan bearings, see TrainConfig.f_scan_bearings)."""
-        if not self.cfg.f_scan_bearings:
-            return hist
-        return torch.cat([hist, scan_bearings(scans, self.palette, self.fov)], -1)
-
-    def g_input(self, state: torch.Tensor, comm: torch.Tensor, agents: Sequence[int],
-                scans: torch.Tensor) -> torch.Tensor:
-        """g's history input [B, A', D_g] (+ own-scan bearings and widths, see
-        TrainConfig.g_scan_bearings).
+    def vc_inputs(self, state: torch.Tensor, comm: torch.Tensor, agents: Sequence[int],
+                  scans: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """(f's input [B, A', D_f], g's input [B, A', D_g]): [state, comm] and g_history, each
+        with the own-scan bearings its flag asks for (TrainConfig.f_scan_bearings: seen, cos,
+        sin; g_scan_bearings: also the width). The scans' entity pixels are read once for both.
         """
+        hist = torch.cat([state, comm], -1)
         hist_g = g_history(state, comm, agents, self.spec.history, self.spec.n_agents)
-        if not self.cfg.g_scan_bearings:
-            return hist_g
-        return torch.cat([hist_g, scan_bearings(scans, self.palette, self.fov, True)], -1)
+        if not (self.cfg.f_scan_bearings or self.cfg.g_scan_bearings):
+            return hist, hist_g
+        bear = scan_bearings(scans, self.palette, self.fov, with_width=True)  # [B, A', T*M*4]
+        if self.cfg.f_scan_bearings:
+            no_width = bear.reshape(*bear.shape[:-1], -1, 4)[..., :3]
+            hist = torch.cat([hist, no_width.reshape(*bear.shape[:-1], -1)], -1)
+        if self.cfg.g_scan_bearings:
+            hist_g = torch.cat([hist_g, bear], -1)
+        return hist, hist_g
 
     def team_of(self, agent: int) -> int:
         return 1 if self.spec.is_adversary[agent] else 0
@@ -327,10 +329,9 @@ class Policy(nn.Module):
             md = self.max_dist[ag_idx]
             th = None
             if team.method == "vc":
-                st, cm = state[:, sel], comm[:, sel]
-                hist_g0 = torch.cat([st, cm], -1)
-                hist = self.f_input(hist_g0, obs.scans[:, sel]).reshape(b * len(sel), -1)
-                hist_g = self.g_input(st, cm, ag_idx, obs.scans[:, sel])
+                hist, hist_g = self.vc_inputs(state[:, sel], comm[:, sel], ag_idx,
+                                              obs.scans[:, sel])
+                hist = hist.reshape(b * len(sel), -1)
                 k_best = search(team.f, team.g, hist, hist_g.reshape(b * len(sel), -1),
                                 aim=self.cfg.vc_aim)
                 k_best = k_best.reshape(b, len(sel))

@@ -62,9 +62,6 @@ def g_loss(g: GNet, hist_g: torch.Tensor, s_next: torch.Tensor, y: torch.Tensor,
     return (err * w).sum() / w.sum().clamp_min(1.0)
 
 
-AIMS = VC_AIMS  # TrainConfig.vc_aim
-
-
 @torch.no_grad()
 def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_scores=False,
            aim: str = "view"):
@@ -93,7 +90,7 @@ def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_sc
     if aim == "entity":
         best = entity_aim(g, first, p, best)
     elif aim != "view":
-        raise ValueError(f"search: aim {aim!r}: allowed {', '.join(AIMS)}")
+        raise ValueError(f"search: aim {aim!r}: allowed {', '.join(VC_AIMS)}")
     return (best, q) if return_scores else best
 
 
