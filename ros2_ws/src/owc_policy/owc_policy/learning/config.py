@@ -220,6 +220,13 @@ class TrainConfig(World):
     g_probe: float = 0.02
     """m: the probe step of ``g_label = "matching"`` (small: the label is the sign of a
     directional derivative, so it does not depend on the step length the actor chose)."""
+    g_cone_deg: Optional[float] = None
+    """deg, ``g_label = "matching"`` only: y = 1 iff the probe lowers the assignment cost by more
+    than ``g_probe`` cos(cone), i.e. the direction taken is within this cone of the way to the
+    agent's landmark in the best assignment (the cost's gradient in the agent's position is
+    the unit vector to that landmark). None = eq. 5's ``delta_r``, which with a 2 cm probe
+    labels a whole half-plane of directions (within 87 deg) 1: g then cannot prefer a view
+    with the landmark ahead to one with it at the edge. Training-time only."""
     vc_aim: str = "view"
     """Where the search turns once g has picked the best predicted view (vc.search): ``view``
     = the middle of the arc of candidates predicting that view (as Algorithm 2 reads: the
@@ -295,6 +302,10 @@ class TrainConfig(World):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be a finite number >= 0")
+        if self.g_cone_deg is not None and not (isinstance(self.g_cone_deg, (int, float))
+                                                and 0 < self.g_cone_deg < 90):
+            raise ValueError(f"--g-cone-deg={self.g_cone_deg!r}: must be in (0, 90) deg, or "
+                             "unset for eq. 5's delta_r")
         if not 0 < self.gamma < 1:
             raise ValueError(f"--gamma={self.gamma!r}: must be in (0, 1)")
         if self.adv_method is not None and self.adv_method not in METHODS:

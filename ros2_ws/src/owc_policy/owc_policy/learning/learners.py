@@ -158,7 +158,7 @@ class FGTrainer:
             b = bins[:, sel].reshape(-1)
             # every sampled row has its true next row (final rows, replay.py)
             lf = f_loss(team.f, hist, b.clamp_min(0), s_next, b >= 0)
-            y = (gain[:, sel] > self.cfg.delta_r).reshape(-1)
+            y = (gain[:, sel] > self.label_threshold()).reshape(-1)
             gmask = known[:, sel].reshape(-1)
             lg = g_loss(team.g, hist_g, s_next, y, gmask)
             opt.zero_grad()
@@ -166,6 +166,16 @@ class FGTrainer:
             opt.step()
             out[f"f_loss{ti}"], out[f"g_loss{ti}"] = lf.item(), lg.item()
         return out
+
+    def label_threshold(self) -> float:
+        """What g's label compares the gain with: eq. 5's delta_r, or with the matching label
+        and ``g_cone_deg`` the probe's cost drop at the cone's edge (TrainConfig.g_cone_deg).
+        """
+        cfg = self.cfg
+        if cfg.g_label == "matching" and cfg.g_cone_deg is not None and \
+                cfg.task == "simple_spread":
+            return cfg.g_probe * math.cos(math.radians(cfg.g_cone_deg))
+        return cfg.delta_r
 
     def reward_gain(self, buf: ReplayBuffer, row, env, nrow, r, pr):
         """(gain [N, A], known [N, A] bool): what eq. 5 compares with delta_r.
