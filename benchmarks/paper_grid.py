@@ -29,6 +29,7 @@ import argparse
 import json
 import os
 import shlex
+import shutil
 import subprocess
 import sys
 import time
@@ -86,6 +87,22 @@ def plan(jobs: List[Tuple[Dict, int]], runs: Path) -> Tuple[List[Tuple[Dict, int
     """(the cells still to run, in order; how many are finished already)."""
     todo = [(c, s) for c, s in jobs if not cell_done(runs, cell_name(c, s))]
     return todo, len(jobs) - len(todo)
+
+
+ARCHIVED = ("eval.json", "metrics.csv", "config.json", "summary.json")
+
+
+def archive_cells(runs: Path, names: List[str], dest: Path) -> None:
+    """Copy the files the report reads (ARCHIVED) of each cell to dest/<cell>/; a cell already
+    archived is overwritten, so the archive follows the runs directory."""
+    if dest.resolve() == runs.resolve():
+        return
+    for name in names:
+        out = dest / name
+        out.mkdir(parents=True, exist_ok=True)
+        for f in ARCHIVED:
+            if (runs / name / f).exists():
+                shutil.copyfile(runs / name / f, out / f)
 
 
 def _run(cmd: List[str], log, what: str) -> None:
@@ -167,6 +184,11 @@ def main() -> None:
                         "node by `ray start`) instead of starting a local one")
     p.add_argument("--gpus-per-cell", type=float, default=0.0,
                    help="with --ray: GPUs each cell's task declares (0 = CPU only)")
+    p.add_argument("--archive", type=Path, default=None,
+                   help="also copy every finished cell's small files (eval.json, metrics.csv, "
+                        "config.json, summary.json) to ARCHIVE/<cell>/, e.g. results/runs, so "
+                        "the outputs can be rebuilt on a clean clone: --report --runs-dir "
+                        "results/runs (checkpoints and TensorBoard files stay in runs/)")
     p.add_argument("--command", default=None, help="command line to record in table1.md")
     args = p.parse_args()
     if (args.address or args.gpus_per_cell) and not args.ray:
@@ -217,6 +239,8 @@ def main() -> None:
         if r["task"] == "simple_spread" or r.get("adv_method") == r.get("method") and \
                 r["task"] == "simple_spread":
             r["adv_method"] = None
+    if args.archive is not None:
+        archive_cells(args.runs_dir, [r["name"] for r in rows], args.archive)
     write_outputs(rows, args, command, runs=args.runs_dir, res_dir=args.results_dir)
     print(json.dumps({"cells": len(rows), "failed": len(failed), "wall_s": wall_s,
                       "machine": machine}))

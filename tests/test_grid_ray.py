@@ -42,6 +42,24 @@ def test_plan_skips_cells_with_an_eval_json(tmp_path):
     assert skipped == 1 and [paper_grid.cell_name(c, s) for c, s in todo] == [CELLS[0]]
 
 
+def test_archive_copies_what_the_report_reads(tmp_path):
+    runs, dest = tmp_path / "runs", tmp_path / "archive"
+    cell = runs / CELLS[0]
+    (cell / "checkpoint").mkdir(parents=True)
+    (cell / "checkpoint" / "checkpoint.pt").write_bytes(b"weights")
+    for f in ("eval.json", "metrics.csv", "config.json"):
+        (cell / f).write_text(f)
+    paper_grid.archive_cells(runs, [CELLS[0]], dest)
+    got = sorted(p.name for p in (dest / CELLS[0]).iterdir())
+    assert got == ["config.json", "eval.json", "metrics.csv"]  # no checkpoint, no summary
+    assert (dest / CELLS[0] / "metrics.csv").read_text() == "metrics.csv"
+    (cell / "metrics.csv").write_text("newer")                  # the archive follows runs/
+    paper_grid.archive_cells(runs, [CELLS[0]], dest)
+    assert (dest / CELLS[0] / "metrics.csv").read_text() == "newer"
+    paper_grid.archive_cells(runs, [CELLS[0]], runs)            # onto itself: a no-op
+    assert (cell / "eval.json").read_text() == "eval.json"
+
+
 def test_progress_counts_and_eta():
     lines = []
     pr = GridProgress(total=5, skipped=1, slots=2, out=lines.append)

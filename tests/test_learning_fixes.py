@@ -527,3 +527,33 @@ def test_entity_aim_faces_the_entity_g_credits_not_the_middle_of_the_view():
     assert int(entity_aim(G(), torch.zeros(1, 4), p_none, best)) == 19  # falls back
     with pytest.raises(ValueError, match="vc-aim"):
         TrainConfig(vc_aim="middle")
+
+
+def _matching_label(cone, facing: float) -> bool:
+    """g's label of agent 0 (at the origin, its landmark 0.5 m along +x) stepping 0 m while
+    facing ``facing`` rad, teammates parked on theirs, with TrainConfig.g_cone_deg = cone."""
+    cfg, env, pol, learner = _learner(num_envs=1, g_label="matching", g_cone_deg=cone)
+    env.reset()
+    obs = env.reset_world_at(0, agent_pos=[[0.0, 0.0], [-0.8, 0.8], [-0.8, -0.8]],
+                             agent_dir=[facing, 0.0, 0.0],
+                             landmark_pos=torch.tensor([[0.5, 0.0], [-0.8, 0.8], [-0.8, -0.8]]))
+    state = env.state()
+    _, fin = pol.act(obs, deterministic=True, return_info=True)
+    nobs, r, done, _ = env.step(torch.tensor([[[facing, 0.0], [0.0, 0.0], [0.0, 0.0]]]))
+    learner.record(obs, fin, r, torch.full_like(r, float("nan")), done, state)
+    learner.record(nobs, fin, torch.zeros_like(r), r, done, env.state(), final=True)
+    buf, row = learner.buffer, torch.zeros(1, dtype=torch.long)
+    gain, _ = learner.fg.reward_gain(buf, row, row, row + 1, buf.get("reward", row, row),
+                                     buf.get("prev_reward", row, row))
+    return bool(gain[0, 0] > learner.fg.label_threshold())
+
+
+def test_g_cone_labels_only_directions_near_the_landmark():
+    """Facing 45 deg off its landmark, the probe still lowers the assignment cost (eq. 5's
+    delta_r: y = 1), but by less than g_probe cos(30 deg): with g_cone_deg 30 the label is 0.
+    Facing it straight is 1 under both."""
+    assert _matching_label(None, 0.0) and _matching_label(None, math.radians(45))
+    assert _matching_label(30.0, 0.0) and not _matching_label(30.0, math.radians(45))
+    assert _matching_label(60.0, math.radians(45))
+    with pytest.raises(ValueError, match="g-cone-deg"):
+        TrainConfig(g_cone_deg=95.0)
