@@ -557,3 +557,9 @@ def test_g_cone_labels_only_directions_near_the_landmark():
     assert _matching_label(60.0, math.radians(45))
     with pytest.raises(ValueError, match="g-cone-deg"):
         TrainConfig(g_cone_deg=95.0)
+    old = json.loads(TrainConfig().to_json())
+    del old["g_cone_deg"]                     # a checkpoint written before the field existed
+    old["g_cone_deg"] = 30.0
+    assert TrainConfig.from_dict(old).g_cone_deg == 30.0  # a value written is kept
+    del old["g_cone_deg"]
+    assert TrainConfig.from_dict(old).g_cone_deg is None

@@ -227,3 +227,33 @@ def test_uint8_scans_give_the_float_network_inputs_bit_for_bit():
     row, env = torch.tensor([0, 1, 2]), torch.tensor([0, 5, 7])
     assert torch.equal(bufs[0].data["scans"], bufs[1].data["scans"])
     assert torch.equal(bufs[0].get("scans", row, env), bufs[1].get("scans", row, env))
+
+
+def test_search_with_g_theta_scores_each_candidate():
+    """A g with the candidate angle as input (g_theta_input) scores every candidate itself:
+    hand-built so that only the angle matters, the search turns to the angle g likes (here
+    cos theta = 1: straight ahead, candidate 18), though f predicts the same view everywhere;
+    and the brute-force scores match. It refuses the entity aim, which has nothing to pick."""
+    n, d = 4, 8
+    f, g = FNet(d, M, 36, 16, 4), GNet(d, M, 16, 4, theta_input=True)
+    with torch.no_grad():
+        for p in list(f.parameters()) + list(g.parameters()):
+            p.zero_()
+        g.s_in.weight[0, M] = 1.0                      # unit 0 of layer 0 = cos(theta)
+        for lin in g.mlp.layers[1:]:
+            lin.weight[0, 0] = 1.0
+    hist, hist_g = torch.randn(n, d), torch.randn(n, d)
+    best, q = search(f, g, hist, hist_g, return_scores=True)
+    assert best.tolist() == [18] * n
+    ang = candidate_angles(36)
+    with torch.no_grad():
+        s_hat = (torch.sigmoid(f(hist)) > 0.5).float()
+        brute = torch.sigmoid(g(hist_g[:, None].expand(-1, 36, -1),
+                                torch.cat([s_hat, torch.cos(ang).expand(n, 36)[..., None],
+                                           torch.sin(ang).expand(n, 36)[..., None]], -1)))
+    assert torch.allclose(q, brute, atol=1e-6)
+    with pytest.raises(ValueError, match="aim 'view'"):
+        search(f, g, hist, hist_g, aim="entity")
+    with pytest.raises(ValueError, match="pass theta"):
+        g_loss(g, hist_g, s_hat[:, 0], torch.ones(n, dtype=torch.bool),
+               torch.ones(n, dtype=torch.bool))

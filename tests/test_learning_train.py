@@ -132,13 +132,27 @@ def test_uint8_env_scans_train_exactly_as_float_ones(tmp_path, monkeypatch):
     assert w8.keys() == w32.keys() and all(torch.equal(w8[k], w32[k]) for k in w8)
 
 
-def train_tiny_vc(tmp_path) -> Path:
-    """A 160-step MADDPG + vc run through the CLI; its checkpoint directory."""
+def train_tiny_vc(tmp_path, *flags: str) -> Path:
+    """A 160-step MADDPG + vc run through the CLI (with extra ``flags``); its checkpoint."""
     train_main(["--steps", "160", "--num-envs", "8", "--learning-starts", "80", "--batch-size",
                 "32", "--mlp-hidden", "32", "--fg-hidden", "32", "--conv-filters", "8",
                 "--runs-dir", str(tmp_path), "--progress", "false", "--name", "vc",
-                "--final-eval-episodes", "0"])
+                "--final-eval-episodes", "0", *flags])
     return tmp_path / "vc" / "checkpoint"
+
+
+def test_g_theta_input_trains_loads_and_refuses_the_entity_aim(tmp_path, capsys):
+    """A g that takes the candidate angle trains, its checkpoint rebuilds that g (its S-hat
+    layer is 2 columns wider), and the entity aim is refused with a message naming the flag."""
+    src = train_tiny_vc(tmp_path, "--g-theta-input")
+    pol = ckpt.load_policy(src)
+    assert pol.cfg.g_theta_input and pol.teams[0].g.s_in.in_features == pol.spec.n_entities + 2
+    common = ["--checkpoint", str(src), "--episodes", "16", "--batch-size", "16",
+              "--progress", "false"]
+    assert 0.0 <= eval_main(common)["success_rate"] <= 100.0
+    with pytest.raises(SystemExit):
+        train_main(["--g-theta-input", "--vc-aim", "entity", "--steps", "10"])
+    assert "--g-theta-input" in capsys.readouterr().err
 
 
 def test_eval_can_aim_the_search_at_the_entity(tmp_path):

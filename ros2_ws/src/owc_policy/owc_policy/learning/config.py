@@ -217,6 +217,14 @@ class TrainConfig(World):
     shows is near or far, or the one a teammate already stands on. Measured together with
     ``g_label = "matching"`` (OWC + vc, 400K steps, seed 0, 4,000 episodes, results/ablation.md):
     75.9 +- 0.9 % against 69.5 +- 0.9 % with neither."""
+    g_theta_input: bool = False
+    """Ours, beyond eq. 4: g also takes the candidate's angle (cos, sin, relative to the current
+    view), g(history, S-hat, theta), so it scores each of the N_D candidates itself instead of
+    each distinct predicted view: with its own-scan bearings (``g_scan_bearings``) and the
+    cone label (``g_cone_deg``) it can prefer the candidate that faces the agent's landmark
+    within a view, where a view-only g gives the whole arc of about one FOV one score
+    (``vc_aim`` then has no choice to make: it must be ``view``). 36 g rows per agent when
+    acting instead of one per distinct view."""
     g_probe: float = 0.02
     """m: the probe step of ``g_label = "matching"`` (small: the label is the sign of a
     directional derivative, so it does not depend on the step length the actor chose)."""
@@ -226,7 +234,11 @@ class TrainConfig(World):
     agent's landmark in the best assignment (the cost's gradient in the agent's position is
     the unit vector to that landmark). None = eq. 5's ``delta_r``, which with a 2 cm probe
     labels a whole half-plane of directions (within 87 deg) 1: g then cannot prefer a view
-    with the landmark ahead to one with it at the edge. Training-time only."""
+    with the landmark ahead to one with it at the edge. Measured (OWC + vc, seed 0;
+    results/ablation_cone.md): trained with ``vc_aim entity``, 74.9 % at 400K with 30 deg
+    against 56.6 % without; but with the default view aim, a 1.0M-step run with 30 deg ended
+    at 72.0 % (10K episodes), below the 78.4 % of the 1.2M run without it: off by default.
+    Training-time only."""
     vc_aim: str = "view"
     """Where the search turns once g has picked the best predicted view (vc.search): ``view``
     = the middle of the arc of candidates predicting that view (as Algorithm 2 reads: the
@@ -302,6 +314,9 @@ class TrainConfig(World):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be a finite number >= 0")
+        if self.g_theta_input and self.vc_aim != "view":
+            raise ValueError(f"--vc-aim={self.vc_aim!r}: a g with theta input (--g-theta-input) "
+                             "scores every candidate itself; use --vc-aim view")
         if self.g_cone_deg is not None and not (isinstance(self.g_cone_deg, (int, float))
                                                 and 0 < self.g_cone_deg < 90):
             raise ValueError(f"--g-cone-deg={self.g_cone_deg!r}: must be in (0, 90) deg, or "
@@ -335,8 +350,9 @@ class TrainConfig(World):
 
 
 # Fields added after checkpoints were written without them, with the value those were
-# trained with (their network shapes depend on it).
-ADDED_LATER = {"g_scan_bearings": False}
+# trained with (network shapes depend on g_scan_bearings; a resumed run's labels on
+# g_cone_deg).
+ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": False}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them.
@@ -344,6 +360,6 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "conv_layers", "conv_filters", "conv_kernel", "conv_stride", "conv_padding",
                "mlp_layers", "mlp_hidden", "fg_layers", "fg_hidden", "lstm_hidden",
                "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
-               "g_scan_bearings",
+               "g_scan_bearings", "g_theta_input",
                "critic_input", "f_theta_input", "history_mask", "world_frame_actions",
                "critic_geometry")

@@ -160,7 +160,8 @@ class FGTrainer:
             lf = f_loss(team.f, hist, b.clamp_min(0), s_next, b >= 0)
             y = (gain[:, sel] > self.label_threshold()).reshape(-1)
             gmask = known[:, sel].reshape(-1)
-            lg = g_loss(team.g, hist_g, s_next, y, gmask)
+            theta = self.policy.angles[b.clamp_min(0)] if self.cfg.g_theta_input else None
+            lg = g_loss(team.g, hist_g, s_next, y, gmask & (b >= 0), theta)
             opt.zero_grad()
             (lf + lg).backward()
             opt.step()

@@ -170,12 +170,16 @@ class FNetTheta(nn.Module):
 
 
 class GNet(nn.Module):
-    """g: (history [N, D], S-hat [N, M]) -> logit [N]."""
+    """g: (history [N, D], S-hat [N, M] (+ cos, sin of the candidate angle)) -> logit [N].
+    ``theta_input`` (TrainConfig.g_theta_input): the S-hat argument carries 2 more columns.
+    """
 
-    def __init__(self, n_in: int, n_entities: int, hidden: int, layers: int) -> None:
+    def __init__(self, n_in: int, n_entities: int, hidden: int, layers: int,
+                 theta_input: bool = False) -> None:
         super().__init__()
+        self.theta_input = theta_input
         self.mlp = MLP(n_in, 1, hidden, layers)
-        self.s_in = nn.Linear(n_entities, hidden, bias=False)
+        self.s_in = nn.Linear(n_entities + (2 if theta_input else 0), hidden, bias=False)
 
     def first_hist(self, hist: torch.Tensor) -> torch.Tensor:
         return self.mlp.layers[0](hist)

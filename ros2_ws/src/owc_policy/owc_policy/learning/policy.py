@@ -88,7 +88,7 @@ class TeamModel(nn.Module):
                 self.f = FNet(hist + extra_f, m, cfg.n_directions, cfg.fg_hidden,
                               cfg.fg_layers)
             extra_g = spec.g_bearing_dim if cfg.g_scan_bearings else 0
-            self.g = GNet(hist + extra_g, m, cfg.fg_hidden, cfg.fg_layers)
+            self.g = GNet(hist + extra_g, m, cfg.fg_hidden, cfg.fg_layers, cfg.g_theta_input)
 
     # -- feature pipeline --------------------------------------------------------------
     def features(self, scan_in, state, comm, rnn=None):

@@ -17,6 +17,7 @@ Search (one batched pass for all agents and all 36 candidates):
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 import torch
 import torch.nn.functional as F
@@ -25,6 +26,16 @@ from .config import VC_AIMS
 from .networks import FNet, GNet
 
 TIE_EPS = 1e-6
+
+
+def with_theta(g: GNet, s_hat: torch.Tensor, theta: Optional[torch.Tensor]) -> torch.Tensor:
+    """g's view argument: S-hat [.., M], with cos, sin of theta [..] appended where g takes
+    the candidate angle (GNet.theta_input)."""
+    if not g.theta_input:
+        return s_hat
+    if theta is None:
+        raise ValueError("this g scores (view, angle) pairs (g_theta_input): pass theta")
+    return torch.cat([s_hat, torch.cos(theta)[..., None], torch.sin(theta)[..., None]], -1)
 
 
 def candidate_angles(n_directions: int, device=None) -> torch.Tensor:
@@ -51,12 +62,13 @@ def f_loss(f: FNet, hist: torch.Tensor, bins: torch.Tensor, s_next: torch.Tensor
 
 
 def g_loss(g: GNet, hist_g: torch.Tensor, s_next: torch.Tensor, y: torch.Tensor,
-           mask: torch.Tensor) -> torch.Tensor:
+           mask: torch.Tensor, theta: Optional[torch.Tensor] = None) -> torch.Tensor:
     """Eq. 5: BCE of g(V with the own row replaced by S^{t+1}) against y = [dr exceeded].
     The true next self topology (binary) is used as S-hat here (teacher forcing); at execution
-    the binarised f prediction lives in the same {0, 1} domain.
+    the binarised f prediction lives in the same {0, 1} domain. theta [N] rad: the relative
+    angle taken, for a g with ``theta_input``.
     """
-    logit = g(hist_g, s_next)
+    logit = g(hist_g, with_theta(g, s_next, theta))
     err = F.binary_cross_entropy_with_logits(logit, y.float(), reduction="none")
     w = mask.float()
     return (err * w).sum() / w.sum().clamp_min(1.0)
@@ -84,6 +96,14 @@ def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_sc
     rows = torch.div(uniq, 2 ** m, rounding_mode="floor")
     pat = ((torch.remainder(uniq, 2 ** m)[:, None] // weights) % 2).float()  # [U, M]
     first = g.first_hist(hist_g)                                       # [N, H]
+    if g.theta_input:  # every (agent, candidate) is its own pair: no sharing of scores
+        if aim != "view":
+            raise ValueError(f"search: aim {aim!r} needs a g without theta input (this g "
+                             "scores each candidate angle itself: aim 'view')")
+        ang = candidate_angles(k, hist.device).expand(n, k)
+        q = torch.sigmoid(g.from_first(first[:, None].expand(n, k, first.shape[-1]),
+                                       with_theta(g, bits.float(), ang)))  # [N, K]
+        return (arc_centre(q), q) if return_scores else arc_centre(q)
     q_u = torch.sigmoid(g.from_first(first[rows], pat))                # [U]
     q = q_u[inv].reshape(n, k)
     best = arc_centre(q)
