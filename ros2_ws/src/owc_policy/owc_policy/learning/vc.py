@@ -30,7 +30,8 @@ TIE_EPS = 1e-6
 
 def with_theta(g: GNet, s_hat: torch.Tensor, theta: Optional[torch.Tensor]) -> torch.Tensor:
     """g's view argument: S-hat [.., M], with cos, sin of theta [..] appended where g takes
-    the candidate angle (GNet.theta_input)."""
+    the candidate angle (GNet.theta_input).
+    """
     if not g.theta_input:
         return s_hat
     if theta is None:
