@@ -119,11 +119,13 @@ def test_tuning_mode_turns_20deg_until_rx_reports(ros_node, tmp_path):
 
 
 def test_silent_cube_reported_invalid_node_keeps_running(ros_node, tmp_path):
-    proc, params = _start(tmp_path, fake_silent_after=1.0, pose_timeout=0.4)
+    # The fake cube falls silent 4 s after start: long enough for the probe's subscription to
+    # match first on a loaded machine (with 1 s, a discovery slower than that saw no valid pose).
+    proc, params = _start(tmp_path, fake_silent_after=4.0, pose_timeout=0.4)
     probe = Probe(ros_node, params["estop_topic"])
     try:
         assert probe.spin(lambda: probe.poses and probe.last().valid, 20.0), proc.output()
-        assert probe.spin(lambda: any(s.startswith("silent") for s in probe.status), 5.0), \
+        assert probe.spin(lambda: any(s.startswith("silent") for s in probe.status), 8.0), \
             probe.status
         n = len(probe.poses)
         assert probe.spin(lambda: len(probe.poses) > n + 5, 3.0)      # still publishing
