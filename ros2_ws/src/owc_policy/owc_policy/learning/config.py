@@ -224,7 +224,9 @@ class TrainConfig(World):
     cone label (``g_cone_deg``) it can prefer the candidate that faces the agent's landmark
     within a view, where a view-only g gives the whole arc of about one FOV one score
     (``vc_aim`` then has no choice to make: it must be ``view``). 36 g rows per agent when
-    acting instead of one per distinct view."""
+    acting instead of one per distinct view. Measured (OWC, seed 0, results/ablation_cone.md):
+    with ``g_cone_deg`` 30, 86.4 +- 1.0 % at 800K steps (2,000 episodes), the best vc run so
+    far; without the cone 56.1 % at 400K. Off until seeds and the Full twin confirm it."""
     g_probe: float = 0.02
     """m: the probe step of ``g_label = "matching"`` (small: the label is the sign of a
     directional derivative, so it does not depend on the step length the actor chose)."""
