@@ -185,8 +185,8 @@ def main() -> None:
     p.add_argument("--gpus-per-cell", type=float, default=0.0,
                    help="with --ray: GPUs each cell's task declares (0 = CPU only)")
     p.add_argument("--archive", type=Path, default=None,
-                   help="also copy every finished cell's small files (eval.json, metrics.csv, "
-                        "config.json, summary.json) to ARCHIVE/<cell>/, e.g. results/runs, so "
+                   help=f"also copy every finished cell's small files ({', '.join(ARCHIVED)}) "
+                        "to ARCHIVE/<cell>/, e.g. results/runs, so "
                         "the outputs can be rebuilt on a clean clone: --report --runs-dir "
                         "results/runs (checkpoints and TensorBoard files stay in runs/)")
     p.add_argument("--command", default=None, help="command line to record in table1.md")

@@ -249,32 +249,36 @@ def test_n_step_returns_stop_at_the_episode_end():
     assert set(k_used.tolist()) == {1.0, 2.0}  # 2-step episodes: 2 from the first, 1 from the last
 
 
-def test_g_label_is_the_agents_own_contribution():
-    """Agent 0 steps onto a landmark while agent 1 walks away from another: the team reward
-    falls, but agent 0's difference label is positive and agent 1's negative."""
-    cfg, env, pol, learner = _learner(num_envs=1, g_label="difference")
-    lms = torch.tensor([[0.5, 0.0], [-0.5, 0.0], [0.0, -0.6]])
+def _one_step_gain_args(env, pol, learner, agent_pos, agent_dir, landmarks, act):
+    """Place env 0's world, take ``act`` [1, A, 2] for one step, record it (and its final
+    row) as train.py does: the arguments of ``learner.fg.reward_gain`` for that step."""
     env.reset()
-    env.reset_world_at(0, agent_pos=[[0.3, 0.0], [-0.5, 0.0], [0.0, -0.6]],
-                       agent_dir=[0.0, math.pi, 0.0], landmark_pos=lms)
-    obs, state = env.reset_world_at(0), env.state()
-    act = torch.tensor([[[0.0, 0.2], [math.pi, 0.2], [0.0, 0.0]]])
+    obs = env.reset_world_at(0, agent_pos=agent_pos, agent_dir=agent_dir,
+                             landmark_pos=torch.as_tensor(landmarks))
+    state = env.state()
     _, fin = pol.act(obs, deterministic=True, return_info=True)
     nobs, r, done, _ = env.step(act)
     learner.record(obs, fin, r, torch.full_like(r, float("nan")), done, state)
     learner.record(nobs, fin, torch.zeros_like(r), r, done, env.state(), final=True)
-    buf = learner.buffer
-    row = env_i = torch.zeros(1, dtype=torch.long)
-    nrow = row + 1
-    gain, known = learner.fg.reward_gain(buf, row, env_i, nrow, buf.get("reward", row, env_i),
-                                         buf.get("prev_reward", row, env_i))
+    buf, row = learner.buffer, torch.zeros(1, dtype=torch.long)
+    return (buf, row, row, row + 1, buf.get("reward", row, row),
+            buf.get("prev_reward", row, row))
+
+
+def test_g_label_is_the_agents_own_contribution():
+    """Agent 0 steps onto a landmark while agent 1 walks away from another: the team reward
+    falls, but agent 0's difference label is positive and agent 1's negative."""
+    cfg, env, pol, learner = _learner(num_envs=1, g_label="difference")
+    args = _one_step_gain_args(env, pol, learner, [[0.3, 0.0], [-0.5, 0.0], [0.0, -0.6]],
+                               [0.0, math.pi, 0.0], [[0.5, 0.0], [-0.5, 0.0], [0.0, -0.6]],
+                               torch.tensor([[[0.0, 0.2], [math.pi, 0.2], [0.0, 0.0]]]))
+    gain, known = learner.fg.reward_gain(*args)
     assert known.all()
     assert gain[0, 0] == pytest.approx(0.2, abs=1e-4)    # 0.2 m closer to its landmark
     assert gain[0, 1] == pytest.approx(-0.2, abs=1e-4)   # walked 0.2 m off its landmark
     assert gain[0, 2] == pytest.approx(0.0, abs=1e-6)    # stood still
     learner.cfg.g_label = "team"
-    gain_t, known_t = learner.fg.reward_gain(buf, row, env_i, nrow, buf.get("reward", row,
-                                             env_i), buf.get("prev_reward", row, env_i))
+    gain_t, known_t = learner.fg.reward_gain(*args)
     assert not known_t.any()  # the team label needs r^t: unknown at the first step
 
 
@@ -444,20 +448,10 @@ def test_matching_label_gives_the_agent_nobody_needs_a_direction():
     changes nothing (difference label 0); the matching label says it is going the right way,
     and that agent 2 looking off the landmark it stands on is not, whatever step it took."""
     cfg, env, pol, learner = _learner(num_envs=1, g_label="matching")
-    lms = torch.tensor([[0.5, 0.0], [-0.5, 0.0], [0.0, -0.6]])
     to_l1 = math.atan2(-0.5, -0.8)
-    env.reset()
-    env.reset_world_at(0, agent_pos=[[0.3, 0.0], [0.3, 0.5], [0.0, -0.6]],
-                       agent_dir=[0.0, to_l1, 0.0], landmark_pos=lms)
-    obs, state = env.reset_world_at(0), env.state()
-    act = torch.tensor([[[0.0, 0.0], [to_l1, 0.05], [0.0, 0.0]]])
-    _, fin = pol.act(obs, deterministic=True, return_info=True)
-    nobs, r, done, _ = env.step(act)
-    learner.record(obs, fin, r, torch.full_like(r, float("nan")), done, state)
-    learner.record(nobs, fin, torch.zeros_like(r), r, done, env.state(), final=True)
-    buf, row = learner.buffer, torch.zeros(1, dtype=torch.long)
-    args = (buf, row, row, row + 1, buf.get("reward", row, row),
-            buf.get("prev_reward", row, row))
+    args = _one_step_gain_args(env, pol, learner, [[0.3, 0.0], [0.3, 0.5], [0.0, -0.6]],
+                               [0.0, to_l1, 0.0], [[0.5, 0.0], [-0.5, 0.0], [0.0, -0.6]],
+                               torch.tensor([[[0.0, 0.0], [to_l1, 0.05], [0.0, 0.0]]]))
     gain, known = learner.fg.reward_gain(*args)
     assert known.all()
     probe = cfg.g_probe
@@ -533,18 +527,11 @@ def _matching_label(cone, facing: float) -> bool:
     """g's label of agent 0 (at the origin, its landmark 0.5 m along +x) stepping 0 m while
     facing ``facing`` rad, teammates parked on theirs, with TrainConfig.g_cone_deg = cone."""
     cfg, env, pol, learner = _learner(num_envs=1, g_label="matching", g_cone_deg=cone)
-    env.reset()
-    obs = env.reset_world_at(0, agent_pos=[[0.0, 0.0], [-0.8, 0.8], [-0.8, -0.8]],
-                             agent_dir=[facing, 0.0, 0.0],
-                             landmark_pos=torch.tensor([[0.5, 0.0], [-0.8, 0.8], [-0.8, -0.8]]))
-    state = env.state()
-    _, fin = pol.act(obs, deterministic=True, return_info=True)
-    nobs, r, done, _ = env.step(torch.tensor([[[facing, 0.0], [0.0, 0.0], [0.0, 0.0]]]))
-    learner.record(obs, fin, r, torch.full_like(r, float("nan")), done, state)
-    learner.record(nobs, fin, torch.zeros_like(r), r, done, env.state(), final=True)
-    buf, row = learner.buffer, torch.zeros(1, dtype=torch.long)
-    gain, _ = learner.fg.reward_gain(buf, row, row, row + 1, buf.get("reward", row, row),
-                                     buf.get("prev_reward", row, row))
+    parked = [[-0.8, 0.8], [-0.8, -0.8]]
+    args = _one_step_gain_args(env, pol, learner, [[0.0, 0.0]] + parked, [facing, 0.0, 0.0],
+                               [[0.5, 0.0]] + parked,
+                               torch.tensor([[[facing, 0.0], [0.0, 0.0], [0.0, 0.0]]]))
+    gain, _ = learner.fg.reward_gain(*args)
     return bool(gain[0, 0] > learner.fg.label_threshold())
 
 
@@ -557,9 +544,7 @@ def test_g_cone_labels_only_directions_near_the_landmark():
     assert _matching_label(60.0, math.radians(45))
     with pytest.raises(ValueError, match="g-cone-deg"):
         TrainConfig(g_cone_deg=95.0)
-    old = json.loads(TrainConfig().to_json())
-    del old["g_cone_deg"]                     # a checkpoint written before the field existed
-    old["g_cone_deg"] = 30.0
+    old = json.loads(TrainConfig(g_cone_deg=30.0).to_json())
     assert TrainConfig.from_dict(old).g_cone_deg == 30.0  # a value written is kept
-    del old["g_cone_deg"]
+    del old["g_cone_deg"]                     # a checkpoint written before the field existed
     assert TrainConfig.from_dict(old).g_cone_deg is None

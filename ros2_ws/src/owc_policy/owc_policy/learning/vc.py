@@ -90,14 +90,8 @@ def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_sc
     if n == 0:
         idx = torch.zeros(0, dtype=torch.long, device=hist.device)
         return (idx, p.new_zeros(0, k)) if return_scores else idx
-    weights = (2 ** torch.arange(m, device=hist.device, dtype=torch.long))
-    code = (bits.long() * weights).sum(-1)                             # [N, K]
-    key = torch.arange(n, device=hist.device)[:, None] * (2 ** m) + code
-    uniq, inv = torch.unique(key.reshape(-1), return_inverse=True)
-    rows = torch.div(uniq, 2 ** m, rounding_mode="floor")
-    pat = ((torch.remainder(uniq, 2 ** m)[:, None] // weights) % 2).float()  # [U, M]
     first = g.first_hist(hist_g)                                       # [N, H]
-    if g.theta_input:  # every (agent, candidate) is its own pair: no sharing of scores
+    if g.theta_input:  # every (agent, candidate) is its own pair: no views to share scores
         if aim != "view":
             raise ValueError(f"search: aim {aim!r} needs a g without theta input (this g "
                              "scores each candidate angle itself: aim 'view')")
@@ -105,6 +99,12 @@ def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_sc
         q = torch.sigmoid(g.from_first(first[:, None].expand(n, k, first.shape[-1]),
                                        with_theta(g, bits.float(), ang)))  # [N, K]
         return (arc_centre(q), q) if return_scores else arc_centre(q)
+    weights = (2 ** torch.arange(m, device=hist.device, dtype=torch.long))
+    code = (bits.long() * weights).sum(-1)                             # [N, K]
+    key = torch.arange(n, device=hist.device)[:, None] * (2 ** m) + code
+    uniq, inv = torch.unique(key.reshape(-1), return_inverse=True)
+    rows = torch.div(uniq, 2 ** m, rounding_mode="floor")
+    pat = ((torch.remainder(uniq, 2 ** m)[:, None] // weights) % 2).float()  # [U, M]
     q_u = torch.sigmoid(g.from_first(first[rows], pat))                # [U]
     q = q_u[inv].reshape(n, k)
     best = arc_centre(q)
