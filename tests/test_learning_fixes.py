@@ -548,3 +548,16 @@ def test_g_cone_labels_only_directions_near_the_landmark():
     assert TrainConfig.from_dict(old).g_cone_deg == 30.0  # a value written is kept
     del old["g_cone_deg"]                     # a checkpoint written before the field existed
     assert TrainConfig.from_dict(old).g_cone_deg is None
+
+
+def test_cli_none_unsets_an_optional_field_and_refuses_other_words(capsys):
+    """The cone's default is 30 deg: ``--g-cone-deg none`` must give eq. 5's delta_r (None),
+    a number its value, and a word that is neither a one-line error naming the flag."""
+    from owc_policy.learning.cli import parse
+    assert TrainConfig().g_cone_deg == 30.0
+    assert parse(TrainConfig, ["--g-cone-deg", "none"]).g_cone_deg is None
+    assert parse(TrainConfig, ["--g-cone-deg", "20"]).g_cone_deg == 20.0
+    assert parse(TrainConfig, ["--adv-method", "None"]).adv_method is None
+    with pytest.raises(SystemExit) as e:
+        parse(TrainConfig, ["--g-cone-deg", "wide"])
+    assert e.value.code == 2 and "--g-cone-deg" in capsys.readouterr().err

@@ -156,8 +156,9 @@ def test_g_theta_input_trains_loads_and_refuses_the_entity_aim(tmp_path, capsys)
 
 
 def test_eval_can_aim_the_search_at_the_entity(tmp_path):
-    """--vc-aim overrides where a vc checkpoint's search turns (acting only), and says so."""
-    src = train_tiny_vc(tmp_path)
+    """--vc-aim overrides where a vc checkpoint's search turns (acting only), and says so
+    (for a view-only g: a g with theta input has no aim to choose)."""
+    src = train_tiny_vc(tmp_path, "--g-theta-input", "false")
     common = ["--checkpoint", str(src), "--episodes", "16",
               "--batch-size", "16", "--progress", "false"]
     assert eval_main(common)["vc_aim"] == "view"          # as trained
@@ -167,7 +168,7 @@ def test_eval_can_aim_the_search_at_the_entity(tmp_path):
 
 
 def test_export_can_set_the_search_aim_of_the_copy(tmp_path):
-    src = train_tiny_vc(tmp_path)
+    src = train_tiny_vc(tmp_path, "--g-theta-input", "false")
     dst = ckpt.export(src, tmp_path / "ship", vc_aim="entity")
     cfg, _, pol, blob = ckpt.load(dst)
     assert cfg.vc_aim == "entity" == pol.cfg.vc_aim

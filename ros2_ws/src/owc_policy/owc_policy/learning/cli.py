@@ -46,6 +46,15 @@ def _bool(v: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected a boolean, got {v!r}")
 
 
+def _or_none(kind):
+    """An Optional field's parser: ``none`` gives None (the only way to unset a field whose
+    default is a value, e.g. ``--g-cone-deg none``), anything else ``kind``'s value."""
+    def parse_value(v: str):
+        return None if v.lower() == "none" else kind(v)
+    parse_value.__name__ = getattr(kind, "__name__", "value")  # argparse names it in errors
+    return parse_value
+
+
 def parse(cls, argv=None, description: Optional[str] = None, extra=None):
     docs = field_docs(cls)
     hints = typing.get_type_hints(cls)
@@ -53,8 +62,9 @@ def parse(cls, argv=None, description: Optional[str] = None, extra=None):
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     for f in fields(cls):
         t = hints[f.name]
-        base = typing.get_args(t)[0] if typing.get_origin(t) is typing.Union else t
-        kind = _bool if base is bool else base
+        optional = typing.get_origin(t) is typing.Union
+        base = typing.get_args(t)[0] if optional else t
+        kind = _bool if base is bool else (_or_none(base) if optional else base)
         default = f.default if f.default is not MISSING else None
         flag = "--" + f.name.replace("_", "-")
         if base is bool:

@@ -217,30 +217,32 @@ class TrainConfig(World):
     shows is near or far, or the one a teammate already stands on. Measured together with
     ``g_label = "matching"`` (OWC + vc, 400K steps, seed 0, 4,000 episodes, results/ablation.md):
     75.9 +- 0.9 % against 69.5 +- 0.9 % with neither."""
-    g_theta_input: bool = False
+    g_theta_input: bool = True
     """Ours, beyond eq. 4: g also takes the candidate's angle (cos, sin, relative to the current
     view), g(history, S-hat, theta), so it scores each of the N_D candidates itself instead of
     each distinct predicted view: with its own-scan bearings (``g_scan_bearings``) and the
     cone label (``g_cone_deg``) it can prefer the candidate that faces the agent's landmark
     within a view, where a view-only g gives the whole arc of about one FOV one score
     (``vc_aim`` then has no choice to make: it must be ``view``). 36 g rows per agent when
-    acting instead of one per distinct view. Measured (OWC, seed 0, results/ablation_cone.md):
-    with ``g_cone_deg`` 30, 86.4 +- 1.0 % at 800K steps (2,000 episodes), the best vc run so
-    far; without the cone 56.1 % at 400K. Off until seeds and the Full twin confirm it."""
+    acting instead of one per distinct view (training about 25 % slower). Measured
+    (simple_spread, 800K steps, 10K episodes; results/table1.md, results/ablation_cone.md):
+    with ``g_cone_deg`` 30, the first vc runs at or above base; without the cone 56.1 % at
+    400K (OWC, seed 0), where the view-only g had 76.0 %. False = one g score per distinct
+    predicted view (Algorithm 2 as written; checkpoints before 2026-12-21)."""
     g_probe: float = 0.02
     """m: the probe step of ``g_label = "matching"`` (small: the label is the sign of a
     directional derivative, so it does not depend on the step length the actor chose)."""
-    g_cone_deg: Optional[float] = None
+    g_cone_deg: Optional[float] = 30.0
     """deg, ``g_label = "matching"`` only: y = 1 iff the probe lowers the assignment cost by more
     than ``g_probe`` cos(cone), i.e. the direction taken is within this cone of the way to the
     agent's landmark in the best assignment (the cost's gradient in the agent's position is
-    the unit vector to that landmark). None = eq. 5's ``delta_r``, which with a 2 cm probe
-    labels a whole half-plane of directions (within 87 deg) 1: g then cannot prefer a view
-    with the landmark ahead to one with it at the edge. Measured (OWC + vc, seed 0;
-    results/ablation_cone.md): trained with ``vc_aim entity``, 74.9 % at 400K with 30 deg
-    against 56.6 % without; but with the default view aim, a 1.0M-step run with 30 deg ended
-    at 72.0 % (10K episodes), below the 78.4 % of the 1.2M run without it: off by default.
-    Training-time only."""
+    the unit vector to that landmark). None (``--g-cone-deg none``) = eq. 5's ``delta_r``,
+    which with a 2 cm probe labels a whole half-plane of directions (within 87 deg) 1: g then
+    cannot prefer a view with the landmark ahead to one with it at the edge. Measured (OWC +
+    vc, seed 0; results/ablation_cone.md): it is what makes ``g_theta_input`` work (78.7 %
+    at 400K with it, 56.1 % without); with the view-only g it does not pay (a 1.0M-step run
+    ended at 72.0 %, 10K episodes, below the 78.4 % of the 1.2M run without it); trained with
+    ``vc_aim entity``, 74.9 % at 400K with 30 deg against 56.6 % without. Training-time only."""
     vc_aim: str = "view"
     """Where the search turns once g has picked the best predicted view (vc.search): ``view``
     = the middle of the arc of candidates predicting that view (as Algorithm 2 reads: the
