@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/paper_grid.py --steps 60000 --seeds 0 --jobs 2 --episodes 2000
     .venv/bin/python benchmarks/paper_grid.py --only main --comms owc full --methods vc \
-        --steps 1800000 --episodes 10000 --jobs 2      # the issue-13 MADDPG cells
+        --steps 800000 --seeds 0 1 2 --episodes 10000 --jobs 2   # the issue-13 MADDPG vc cells
 
 Grids (every cell = one training run + one batched evaluation of its final checkpoint):
 - Table I: simple_spread, {maddpg, ddpg, rmaddpg, marl_trans} x {full, owc, none} x {vc, base}.

@@ -1,7 +1,7 @@
 """One full MADDPG + vc OWC training run on this machine (CPU, 1 torch thread): wall time,
 env steps, final success, and the env steps its evaluations needed to reach 80 and 85 %.
 
-    .venv/bin/python benchmarks/train_speed.py                   # the full run (~50 min)
+    .venv/bin/python benchmarks/train_speed.py                   # the full run (~55 min here)
     .venv/bin/python benchmarks/train_speed.py --steps 100000    # a shorter run, same figures
     .venv/bin/python benchmarks/train_speed.py --run runs/grid/simple_spread_maddpg_owc_vc_s0
                                   # the figures of a finished run (no training)
@@ -39,7 +39,7 @@ from owc_policy.learning.evaluate import evaluate  # noqa: E402
 from owc_policy.learning.train import train  # noqa: E402
 from update_cost import filled_learner  # noqa: E402
 
-RECIPE_STEPS = 1_800_000  # the issue-13 runs (results/table1.md)
+RECIPE_STEPS = 800_000  # the issue-13 vc runs (results/table1.md, runs/grid5)
 
 
 def step_costs(repeats: int = 10) -> dict:
