@@ -49,6 +49,15 @@ def steps_to(points: List[tuple], level: float) -> Optional[int]:
     return next((s for s, v in points if v >= level), None)
 
 
+def fmt_steps_to(points: List[tuple], level: float) -> str:
+    """'500K' (first evaluation at ``level``), 'never' (a curve that did not get there) or '-'
+    (no curve: a cell without metrics.csv, e.g. a re-evaluated checkpoint, is not 'never')."""
+    if not points:
+        return "-"
+    s = steps_to(points, level)
+    return "never" if s is None else f"{s / 1e3:.0f}K"
+
+
 def last_band(points: List[tuple], frac: float = 0.2) -> Optional[float]:
     """Half the range (points) of the evaluations in the last ``frac`` of training."""
     if not points:
@@ -141,15 +150,13 @@ def main_table(agg: Dict, refs: Dict, runs: Path) -> List[str]:
                 lines.append(f"| {comm} | {method} | - | - | not run | | | | | | | |")
                 continue
             pts = [curve(runs / r["name"]) for r in a["rows"]]
-            s80 = [steps_to(p, 80) for p in pts]
-            s85 = [steps_to(p, 85) for p in pts]
+            s80, s85 = ("/".join(fmt_steps_to(p, lv) for p in pts) for lv in (80, 85))
             band = [last_band(p) for p in pts]
-            fmt_s = lambda xs: "/".join("never" if x is None else f"{x / 1e3:.0f}K" for x in xs)
             mins = "/".join(f"{r.get('train_wall_s', float('nan')) / 60:.0f}" for r in a["rows"])
             lines.append(
                 f"| {comm} | {method} | {a['n']} | {a['rows'][0]['steps']} | {_fmt(a)} | "
                 + " | ".join(f"{a[k]:.1f}" for k, _ in EXTRA)
-                + f" | {fmt_s(s80)} | {fmt_s(s85)} | "
+                + f" | {s80} | {s85} | "
                 + "/".join("-" if b is None else f"{b:.1f}" for b in band) + f" | {mins} |")
     for name, comms in (("scripted", COMMS), ("random", ["owc"])):
         for comm in comms:  # random actions ignore what is heard: one row

@@ -60,6 +60,17 @@ def test_archive_copies_what_the_report_reads(tmp_path):
     assert (cell / "eval.json").read_text() == "eval.json"
 
 
+def test_steps_to_reads_dash_without_a_curve_and_never_below_the_level(tmp_path):
+    """A cell with no metrics.csv (no curve) has no 'steps to 80 %': '-', not 'never'."""
+    from grid_report import curve, fmt_steps_to
+    assert curve(tmp_path) == [] and fmt_steps_to(curve(tmp_path), 80) == "-"
+    (tmp_path / "metrics.csv").write_text("env_steps,eval_success\n20000,\n100032,70.5\n"
+                                          "200000,81.0\n")
+    pts = curve(tmp_path)
+    assert pts == [(100032, 70.5), (200000, 81.0)]
+    assert fmt_steps_to(pts, 80) == "200K" and fmt_steps_to(pts, 85) == "never"
+
+
 def test_progress_counts_and_eta():
     lines = []
     pr = GridProgress(total=5, skipped=1, slots=2, out=lines.append)
