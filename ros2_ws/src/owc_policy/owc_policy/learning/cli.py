@@ -48,7 +48,8 @@ def _bool(v: str) -> bool:
 
 def _or_none(kind):
     """An Optional field's parser: ``none`` gives None (the only way to unset a field whose
-    default is a value, e.g. ``--g-cone-deg none``), anything else ``kind``'s value."""
+    default is a value, e.g. ``--g-cone-deg none``), anything else ``kind``'s value.
+    """
     def parse_value(v: str):
         return None if v.lower() == "none" else kind(v)
     parse_value.__name__ = getattr(kind, "__name__", "value")  # argparse names it in errors
