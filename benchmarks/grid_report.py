@@ -67,12 +67,28 @@ def last_band(points: List[tuple], frac: float = 0.2) -> Optional[float]:
     return (max(tail) - min(tail)) / 2 if tail else None
 
 
+# Two-sided 95 % quantiles of Student's t for 1..10 degrees of freedom: with 3 seeds the
+# between-seed interval is 4.30 sd / sqrt(3), not 1.96 sd / sqrt(3) (which would claim a
+# precision a handful of seeds does not have). Beyond 10, 2.228 down to 1.96 is close enough
+# to 1.96 + 2.6 / df (the t quantile's first-order expansion).
+T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
+
+
+def t95(df: int) -> float:
+    """Two-sided 95 % Student t quantile for ``df`` >= 1 degrees of freedom."""
+    if df < 1:
+        raise ValueError(f"t95: df={df} must be >= 1")
+    return T95[df - 1] if df <= len(T95) else 1.96 + 2.6 / df
+
+
 def _mean_ci(values: List[float], ci_one: float):
+    """(mean, 95 % interval half-width): one value -> its own over-episode interval; several
+    (seeds) -> the t interval between them."""
     mean = sum(values) / len(values)
     if len(values) < 2:
         return mean, ci_one
     sd = (sum((x - mean) ** 2 for x in values) / (len(values) - 1)) ** 0.5
-    return mean, 1.96 * sd / len(values) ** 0.5  # between-seed 95% interval
+    return mean, t95(len(values) - 1) * sd / len(values) ** 0.5
 
 
 def aggregate(rows: List[Dict]) -> Dict:
@@ -195,7 +211,7 @@ def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = N
              "Success = fraction of landmarks with an agent centre within 0.1 m at step 20 "
              "(MPE's occupied test; the paper's radius is unstated, so 0.2 m, 'reached at any "
              "step' and 'all covered' are beside it). Ours +- = 95% interval (one seed: over "
-             "episodes; several seeds: between seeds); paper +- as printed. The final "
+             "episodes; several seeds: a t interval between seeds); paper +- as printed. The final "
              "checkpoint of every run is scored (no picking of the best evaluation).", "",
              "## MADDPG (the issue's claims)", ""]
     lines += main_table(agg, refs, runs)

@@ -71,6 +71,18 @@ def test_steps_to_reads_dash_without_a_curve_and_never_below_the_level(tmp_path)
     assert fmt_steps_to(pts, 80) == "200K" and fmt_steps_to(pts, 85) == "never"
 
 
+def test_between_seed_interval_is_a_t_interval():
+    """Three seeds 86 / 85 / 84 (sd 1): +- 4.303 / sqrt(3) = 2.48, not the normal 1.13; one
+    seed keeps its over-episode interval."""
+    from grid_report import _mean_ci, t95
+    mean, ci = _mean_ci([86.0, 85.0, 84.0], 0.5)
+    assert mean == pytest.approx(85.0) and ci == pytest.approx(4.303 / 3 ** 0.5)
+    assert _mean_ci([86.0], 0.5) == (86.0, 0.5)
+    assert t95(1) > t95(10) > t95(100) > 1.96
+    with pytest.raises(ValueError, match="df"):
+        t95(0)
+
+
 def test_progress_counts_and_eta():
     lines = []
     pr = GridProgress(total=5, skipped=1, slots=2, out=lines.append)
