@@ -68,9 +68,8 @@ def last_band(points: List[tuple], frac: float = 0.2) -> Optional[float]:
 
 
 # Two-sided 95 % quantiles of Student's t for 1..10 degrees of freedom: with 3 seeds the
-# between-seed interval is 4.30 sd / sqrt(3), not 1.96 sd / sqrt(3) (which would claim a
-# precision a handful of seeds does not have). Beyond 10, 2.228 down to 1.96 is close enough
-# to 1.96 + 2.6 / df (the t quantile's first-order expansion).
+# between-seed interval is 4.30 sd / sqrt(3); 1.96 would claim a precision a handful of seeds
+# does not have. Beyond 10 df, 1.96 + 2.6 / df is within 0.01 of the quantile.
 T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
 
 

@@ -551,8 +551,8 @@ def test_g_cone_labels_only_directions_near_the_landmark():
 
 
 def test_cli_none_unsets_an_optional_field_and_refuses_other_words(capsys):
-    """The cone's default is 30 deg: ``--g-cone-deg none`` must give eq. 5's delta_r (None),
-    a number its value, and a word that is neither a one-line error naming the flag."""
+    """The cone's default is 30 deg: ``--g-cone-deg none`` gives eq. 5's delta_r (None), a
+    number gives its value, and any other word a one-line error naming the flag."""
     from owc_policy.learning.cli import parse
     assert TrainConfig().g_cone_deg == 30.0
     assert parse(TrainConfig, ["--g-cone-deg", "none"]).g_cone_deg is None
