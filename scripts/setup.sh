@@ -150,9 +150,22 @@ $(grep -l -iE 'error|failed' "$log"/*/stdout_stderr.log 2>/dev/null | sed 's/^/ 
   say "colcon: built $(find "$WS/install" -maxdepth 1 -name '*_*' -type d | wc -l) packages"
 }
 
+warm_jit() {
+  # the simulator's numba kernels compile on first use (15-20 s); doing it here, once, keeps
+  # that out of the first sim node's start-up (owc_sim/core/jit_warm.py says why)
+  # shellcheck disable=SC1091
+  . scripts/env.sh
+  local out
+  out=$(python -m owc_sim.core.jit_warm --quiet 2>&1) \
+    || die "numba kernel compile failed (run python -m owc_sim.core.jit_warm to see which env):
+$out"
+  say "$out"
+}
+
 check_machine
 install_apt
 make_venv
 patch_cmake_exports
 build_ws
+warm_jit
 say "ready. Environment for any shell:  . scripts/env.sh"
