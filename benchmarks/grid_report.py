@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 from typing import Dict, List, Optional
 
+from owc_common.stats import mean_ci95, t95  # noqa: F401 - t95: tests and callers
+
 REPO = Path(__file__).resolve().parents[1]
 ALGOS = ["maddpg", "ddpg", "rmaddpg", "marl_trans"]
 COMMS = ["full", "owc", "none"]
@@ -67,27 +69,12 @@ def last_band(points: List[tuple], frac: float = 0.2) -> Optional[float]:
     return (max(tail) - min(tail)) / 2 if tail else None
 
 
-# Two-sided 95 % quantiles of Student's t for 1..10 degrees of freedom: with 3 seeds the
-# between-seed interval is 4.30 sd / sqrt(3); 1.96 would claim a precision a handful of seeds
-# does not have. Beyond 10 df, 1.96 + 2.6 / df is within 0.01 of the quantile.
-T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
-
-
-def t95(df: int) -> float:
-    """Two-sided 95 % Student t quantile for ``df`` >= 1 degrees of freedom."""
-    if df < 1:
-        raise ValueError(f"t95: df={df} must be >= 1")
-    return T95[df - 1] if df <= len(T95) else 1.96 + 2.6 / df
-
-
 def _mean_ci(values: List[float], ci_one: float):
     """(mean, 95 % interval half-width): one value -> its own over-episode interval; several
     (seeds) -> the t interval between them."""
-    mean = sum(values) / len(values)
     if len(values) < 2:
-        return mean, ci_one
-    sd = (sum((x - mean) ** 2 for x in values) / (len(values) - 1)) ** 0.5
-    return mean, t95(len(values) - 1) * sd / len(values) ** 0.5
+        return sum(values) / len(values), ci_one
+    return mean_ci95(values)
 
 
 def aggregate(rows: List[Dict]) -> Dict:

@@ -91,8 +91,11 @@ def test_lockstep_killed_or_stopped_policy(ros_context, checkpoint, tmp_path):
               f"policy1: stop latency {lat_kill:.3f} s, longest freeze {freeze_kill:.3f} s; "
               f"SIGTERM policy2: stop latency {lat_term:.3f} s, longest freeze "
               f"{freeze_term:.3f} s")
-        assert lat_kill <= GOAL_S and freeze_kill <= GOAL_S, (lat_kill, freeze_kill)
-        assert lat_term <= GOAL_S and freeze_term <= GOAL_S, (lat_term, freeze_term)
+        # the sim logs every liveliness event of the cmd writers: shown when one is missed
+        assert lat_kill <= GOAL_S and freeze_kill <= GOAL_S, \
+            (lat_kill, freeze_kill, procs["sim"].output()[-3000:])
+        assert lat_term <= GOAL_S and freeze_term <= GOAL_S, \
+            (lat_term, freeze_term, procs["sim"].output()[-3000:])
         # robot 0 still turns; robot 1 no longer does (one command may have been in flight)
         assert [x for x in w.turns[0] if x > t_kill + 1.0], w.turns
         assert not [x for x in w.turns[1] if x > t_kill + 1.0], w.turns

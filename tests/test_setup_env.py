@@ -82,6 +82,35 @@ def test_second_setup_run_does_no_work():
     assert "installing" not in second.stdout and "building" not in second.stdout
 
 
+# what a sim node does first (owc_sim.sim_node: TwinLoop.from_params, start, a step), run the
+# way the node runs it (the colcon install on PYTHONPATH), reporting numba's compile counters
+_SIM_START = """
+import json
+from owc_sim.core import kernels
+from owc_sim.sim_params import SimParams
+from owc_sim.twin_loop import TwinLoop
+loop = TwinLoop.from_params(SimParams(n_agents=3))
+loop.start()
+loop.twin.step()
+print(json.dumps({k: [sum(getattr(kernels, k).stats.cache_hits.values()),
+                      sum(getattr(kernels, k).stats.cache_misses.values())]
+                  for k in ("reset_kernel", "step_kernel")}))
+"""
+
+
+def test_setup_leaves_the_sim_nodes_kernels_compiled():
+    """A fresh clone's first sim node compiled numba's kernels for 18.6 s before its first
+    tick, past what its peers waited (CI: test_graph_bad_input). setup.sh now fills the cache
+    (owc_sim.core.jit_warm): the node's start loads every kernel, compiles none."""
+    import json
+    out = subprocess.run(["/bin/bash", "-c", f". scripts/env.sh && python -c '{_SIM_START}'"],
+                         cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    counts = json.loads(out.stdout.strip().splitlines()[-1])
+    for kernel, (hits, misses) in counts.items():
+        assert misses == 0 and hits >= 1, (kernel, hits, misses)
+
+
 def test_env_script_keeps_dds_on_this_host():
     out = subprocess.run(["/bin/bash", "-c", ". scripts/env.sh && env"], cwd=REPO,
                          capture_output=True, text=True, check=True,

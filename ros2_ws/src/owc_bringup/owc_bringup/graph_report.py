@@ -12,17 +12,16 @@ import math
 from pathlib import Path
 from typing import Dict, List
 
+from owc_common.stats import mean_ci95
+
 
 def arrival(summary: str) -> Dict[str, float]:
     rows = [json.loads(line) for line in Path(summary).read_text().splitlines() if line.strip()]
     n = len(rows)
     out = {"episodes": n}
     for k in ("arrival_10", "arrival_20"):
-        vals = [r[k] for r in rows]
-        mean = sum(vals) / n if n else float("nan")
-        var = sum((v - mean) ** 2 for v in vals) / (n - 1) if n > 1 else float("nan")
-        out[k] = 100 * mean
-        out[k + "_ci95"] = 100 * 1.96 * math.sqrt(var / n) if n > 1 else float("nan")
+        mean, half = mean_ci95([r[k] for r in rows])
+        out[k], out[k + "_ci95"] = 100 * mean, 100 * half
     return out
 
 

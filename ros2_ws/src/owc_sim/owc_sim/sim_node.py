@@ -149,8 +149,19 @@ class SimNode(Node):
             self.carry_out(self.loop.command(i, stamp, theta, s, stop))
 
     def on_liveliness(self, i: int, e) -> None:
-        """A policy's cmd writer lost (killed) or gone: its robot stops, the others go on."""
-        if e.alive_count == 0 and (e.not_alive_count_change > 0 or e.alive_count_change < 0):
+        """A policy's cmd writer lost (killed) or gone: its robot stops, the others go on.
+
+        Any change that leaves robot i without a live writer stops it, whatever the deltas
+        say: the middleware sums the changes since the last take, so a regain and a loss
+        between two executor turns read alive_count_change = not_alive_count_change = 0
+        with alive_count = 0, which the old test (a positive not-alive delta) let pass, and
+        the team froze for cmd_timeout_s. Stopping a robot whose writer is already lost
+        again is a no-op (TwinLoop.lost), and its next valid command brings it back.
+        """
+        self.get_logger().info(
+            f"robot{i}/cmd writers: {e.alive_count} alive ({e.alive_count_change:+d}), "
+            f"{e.not_alive_count} not alive ({e.not_alive_count_change:+d})")
+        if e.alive_count == 0:
             self.carry_out(self.loop.lost(i))
 
     def on_light(self, i: int, m: OpticalSignal) -> None:

@@ -4,8 +4,9 @@
 
 Figures (good team's view): success rate = mean of info["success"] at the last step
 (simple_spread: fraction of landmarks covered; predator_prey: adversary captured during the
-episode; keep_away: adversary kept off the target) with a 95% interval (normal approximation,
-1.96 standard errors of the per-episode values), mean episode reward (sum over the 20 steps
+episode; keep_away: adversary kept off the target) with a 95% interval (Student t over the
+per-episode values, owc_common.stats: 2.26 standard errors at the demo's 10 episodes, 1.96 at
+10,000), mean episode reward (sum over the 20 steps
 of the good agents' mean reward), and arrival rate at steps 10 and 20 (simple_spread:
 covered fraction at that step, as Table II; other tasks: success at that step). simple_spread
 adds, since the paper's radius is unstated: ``success_r02`` (covered at 0.2 m, step 20),
@@ -17,7 +18,6 @@ from __future__ import annotations
 
 import errno
 import json
-import math
 import os
 import time
 from dataclasses import dataclass
@@ -26,6 +26,8 @@ from typing import Optional
 
 import torch
 from tqdm import tqdm
+
+from owc_common.stats import mean_ci95
 
 from .checkpoint import CheckpointError, load
 from .config import COMMS, TrainConfig, VC_AIMS
@@ -88,8 +90,7 @@ def evaluate(policy: Policy, cfg: TrainConfig, episodes: int = 10_000, batch_siz
         bar.update(n)
     bar.close()
     s = torch.cat(succ)
-    mean = float(s.mean())
-    ci = 1.96 * float(s.std(unbiased=True)) / math.sqrt(len(s)) if len(s) > 1 else float("nan")
+    mean, ci = mean_ci95(s.double().tolist())
     return {"task": cfg.task, "algo": cfg.algo, "comm": comm or cfg.comm,
             "method": cfg.method, "adv_method": cfg.adv_method or cfg.method,
             "vc_aim": cfg.vc_aim,

@@ -10,13 +10,15 @@ workspace build, so the first node starts as fast as the hundredth.
 
 What compiles is what the nodes and the learners run: each task's fused reset / step kernel
 (its reward kernel through the function pointer), serial (B = 1, the sim node) and over
-numba's threads (B >= PARALLEL_MIN_BATCH, training), in the comm modes whose code paths
-differ, plus the OWC link kernel. Run: ``python -m owc_sim.core.jit_warm``; it prints what it
+numba's threads (B >= PARALLEL_MIN_BATCH, training), in every comm mode and both scan dtypes
+(float32: the sim node; uint8: the learners and the evaluator; each is its own compiled
+signature), plus the OWC link kernel. Run: ``python -m owc_sim.core.jit_warm``; it prints what it
 did and how long it took, and is a few seconds when the cache is already full.
 """
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 import time
 from typing import List, Sequence
@@ -26,27 +28,26 @@ import torch
 from owc_common.world import COMM_MODES, TASKS
 
 from . import kernels
-from .config import EnvConfig
+from .config import EnvConfig, SCAN_DTYPES
 from .env import make_env
 from .fast import PARALLEL_MIN_BATCH
 
 
 def warm(tasks: Sequence[str] = TASKS, batches: Sequence[int] = (1, PARALLEL_MIN_BATCH),
-         comms: Sequence[str] = COMM_MODES) -> List[str]:
-    """Reset, step and take the OWC links of one env per (task, batch, comm); returns one line
-    per env built. Raises what make_env raises for a bad task or comm.
+         comms: Sequence[str] = COMM_MODES,
+         scan_dtypes: Sequence[str] = SCAN_DTYPES) -> List[str]:
+    """Reset, step and take the OWC links of one env per (task, batch, comm, scan dtype);
+    returns one line per env built. Raises what EnvConfig raises for a bad option.
     """
     done = []
-    for task in tasks:
-        for batch in batches:
-            for comm in comms:
-                t0 = time.perf_counter()
-                env = make_env(EnvConfig(task=task, batch_size=batch, comm=comm, seed=0),
-                               backend="numba")
-                env.reset()
-                env.step(torch.zeros(batch, env.n_agents, 2))
-                env.owc_links()
-                done.append(f"{task} B={batch} comm={comm}: {time.perf_counter() - t0:.1f} s")
+    for task, batch, comm, dtype in itertools.product(tasks, batches, comms, scan_dtypes):
+        t0 = time.perf_counter()
+        env = make_env(EnvConfig(task=task, batch_size=batch, comm=comm, scan_dtype=dtype,
+                                 seed=0), backend="numba")
+        env.reset()
+        env.step(torch.zeros(batch, env.n_agents, 2))
+        env.owc_links()
+        done.append(f"{task} B={batch} comm={comm} {dtype}: {time.perf_counter() - t0:.1f} s")
     return done
 
 
