@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Dict, List, Optional
 
-from owc_common.stats import mean_ci95, t95  # noqa: F401 - t95: tests and callers
+from owc_common.stats import mean_ci95
 
 REPO = Path(__file__).resolve().parents[1]
 ALGOS = ["maddpg", "ddpg", "rmaddpg", "marl_trans"]

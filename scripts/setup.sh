@@ -152,14 +152,20 @@ $(grep -l -iE 'error|failed' "$log"/*/stdout_stderr.log 2>/dev/null | sed 's/^/ 
 
 warm_jit() {
   # the simulator's numba kernels compile on first use (15-20 s); doing it here, once, keeps
-  # that out of the first sim node's start-up (owc_sim/core/jit_warm.py says why)
+  # that out of the first sim node's start-up (owc_sim/core/jit_warm.py says why). The cache
+  # sits beside the installed sources, so it goes stale only with a new build or a new venv:
+  # the stamp is those two stamps.
+  local want have="" out
+  want=$(cat "$WS/install/.owc-src-sha256" "$VENV/.owc-lock-sha256")
+  [ -f "$WS/install/.owc-jit-stamp" ] && have=$(cat "$WS/install/.owc-jit-stamp")
+  if [ "$want" = "$have" ]; then say "numba: kernel cache up to date"; return; fi
   # shellcheck disable=SC1091
   . scripts/env.sh
-  local out
   out=$(python -m owc_sim.core.jit_warm --quiet 2>&1) \
     || die "numba kernel compile failed (run python -m owc_sim.core.jit_warm to see which env):
 $out"
   say "$out"
+  echo "$want" > "$WS/install/.owc-jit-stamp"
 }
 
 check_machine

@@ -74,7 +74,8 @@ def test_steps_to_reads_dash_without_a_curve_and_never_below_the_level(tmp_path)
 def test_between_seed_interval_is_a_t_interval():
     """Three seeds 86 / 85 / 84 (sd 1): +- 4.303 / sqrt(3) = 2.48, not the normal 1.13; one
     seed keeps its over-episode interval."""
-    from grid_report import _mean_ci, t95
+    from grid_report import _mean_ci
+    from owc_common.stats import t95
     mean, ci = _mean_ci([86.0, 85.0, 84.0], 0.5)
     assert mean == pytest.approx(85.0) and ci == pytest.approx(4.303 / 3 ** 0.5)
     assert _mean_ci([86.0], 0.5) == (86.0, 0.5)

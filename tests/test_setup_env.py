@@ -79,6 +79,7 @@ def test_second_setup_run_does_no_work():
     assert second.returncode == 0, second.stdout + second.stderr
     assert "venv: up to date with requirements.lock" in second.stdout
     assert "colcon: ros2_ws up to date" in second.stdout
+    assert "numba: kernel cache up to date" in second.stdout
     assert "installing" not in second.stdout and "building" not in second.stdout
 
 
