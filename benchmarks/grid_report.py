@@ -19,6 +19,7 @@ from owc_common.stats import mean_ci95
 REPO = Path(__file__).resolve().parents[1]
 ALGOS = ["maddpg", "ddpg", "rmaddpg", "marl_trans"]
 COMMS = ["full", "owc", "none"]
+SCALE_N = (4, 6)  # team sizes of the scale grid (beyond the paper, which has N = 3 only)
 # Table I of the paper (success rate %, +- as printed), simple_spread, N = 3.
 PAPER_T1 = {
     "maddpg": [(90, .79), (85, .86), (87, .75), (72, 1.1), (81, .92), (67, 1.1)],
@@ -32,8 +33,9 @@ EXTRA = [("success_r02", "0.2 m"), ("reached_any", "reached any step"),
 
 
 def is_main(c: Dict) -> bool:
-    """The cells the issue's claims are about: MADDPG on simple_spread."""
-    return c["task"] == "simple_spread" and c["algo"] == "maddpg"
+    """The cells the issue's claims are about: MADDPG on simple_spread, the paper's N = 3."""
+    return c["task"] == "simple_spread" and c["algo"] == "maddpg" and \
+        c.get("n_agents", 3) == 3
 
 
 def curve(run_dir: Path) -> List[tuple]:
@@ -77,10 +79,13 @@ def _mean_ci(values: List[float], ci_one: float):
     return mean_ci95(values)
 
 
-def aggregate(rows: List[Dict]) -> Dict:
-    """(task, algo, comm, method, adv_method) -> means over seeds."""
+def aggregate(rows: List[Dict], n_agents: int = 3) -> Dict:
+    """(task, algo, comm, method, adv_method) -> means over seeds, of the runs with a team of
+    ``n_agents`` (a row without the field is the paper's N = 3)."""
     groups: Dict = {}
     for r in rows:
+        if r.get("n_agents", 3) != n_agents:
+            continue
         key = (r["task"], r["algo"], r["comm"], r["method"], r["adv_method"])
         groups.setdefault(key, []).append(r)
     out = {}
@@ -170,15 +175,39 @@ def main_table(agg: Dict, refs: Dict, runs: Path) -> List[str]:
     return lines
 
 
+def scale_table(rows: List[Dict], runs: Path) -> List[str]:
+    """MADDPG + vc on simple_spread, OWC vs Full, for every team size with a finished run."""
+    lines = ["| N | comm | seeds | env steps | success 0.1 m % | 0.2 m % | reached any step % | "
+             "all covered % | steps to 80 % | steps to 85 % | train min | Full - OWC |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for n in sorted({r.get("n_agents", 3) for r in rows}):
+        agg = aggregate(rows, n)
+        got = {c: agg.get(("simple_spread", "maddpg", c, "vc", None)) for c in ("owc", "full")}
+        if n != 3 and not any(got.values()):
+            continue
+        gap = f"{got['full']['mean'] - got['owc']['mean']:+.1f}" if all(got.values()) else "-"
+        for comm, a in got.items():
+            if not a:
+                lines.append(f"| {n} | {comm} | - | - | not run | | | | | | | {gap} |")
+                continue
+            pts = [curve(runs / r["name"]) for r in a["rows"]]
+            s80, s85 = ("/".join(fmt_steps_to(p, lv) for p in pts) for lv in (80, 85))
+            mins = "/".join(f"{r.get('train_wall_s', float('nan')) / 60:.0f}" for r in a["rows"])
+            lines.append(f"| {n} | {comm} | {a['n']} | {a['rows'][0]['steps']} | {_fmt(a)} | "
+                         + " | ".join(f"{a[k]:.1f}" for k, _ in EXTRA)
+                         + f" | {s80} | {s85} | {mins} | {gap} |")
+    return lines
+
+
 def write_csv(rows: List[Dict], path: Path) -> None:
-    keys = ["task", "algo", "comm", "method", "adv_method", "seed", "steps", "episodes",
+    keys = ["task", "n_agents", "algo", "comm", "method", "adv_method", "seed", "steps", "episodes",
             "success_rate", "ci95", "success_r02", "reached_any", "all_covered", "mean_reward",
             "arrival_10", "arrival_20", "train_wall_s", "name"]
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
         for r in sorted(rows, key=lambda r: r["name"]):
-            w.writerow(r)
+            w.writerow({"n_agents": 3, **r})
 
 
 def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = None,
@@ -222,6 +251,11 @@ def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = N
         for method, adv, label in cases:
             vals = [_fmt(agg.get((task, "maddpg", comm, method, adv))) for comm in COMMS]
             lines.append(f"| {task} | {label} | " + " | ".join(vals) + " |")
+    lines += ["", "## Team size (beyond the paper): MADDPG + vc, simple_spread", "",
+              "Every team gets the N = 3 budget in agent-steps (env steps x N), so N = 6 has "
+              "half the env steps; success is still the fraction of landmarks (N of them) "
+              "covered at step 20.", ""]
+    lines += scale_table(rows, runs)
     (res_dir / "table1.md").write_text("\n".join(lines) + "\n")
     plot_fig6(agg, res_dir / "fig6.png")
     plot_curves(agg, runs, res_dir / "learning_curves.png")

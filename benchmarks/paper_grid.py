@@ -6,6 +6,8 @@
 
 Grids (every cell = one training run + one batched evaluation of its final checkpoint):
 - Table I: simple_spread, {maddpg, ddpg, rmaddpg, marl_trans} x {full, owc, none} x {vc, base}.
+- Team size (beyond the paper, ``--only scale``): MADDPG + vc on simple_spread, {owc, full} x
+  N in ``--n-agents`` (default 4 6), each with the main budget in agent-steps (3 x main / N).
 - Fig. 6: {simple_spread, predator_prey, keep_away} x {full, owc, none}, MADDPG; simple_spread
   with {vc, base} (shared with Table I), the adversarial tasks with the paper's two cases:
   both teams with vc ("both vc") and only the adversary with vc ("adv vc": good team base).
@@ -39,7 +41,7 @@ from typing import Dict, List, Tuple
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
-from grid_report import ALGOS, COMMS, is_main, write_outputs  # noqa: E402
+from grid_report import ALGOS, COMMS, SCALE_N, is_main, write_outputs  # noqa: E402
 from grid_runners import GridProgress, import_ray, ray_init, run_local, run_ray  # noqa: E402
 from machine import machine_info, machine_line  # noqa: E402
 PY = sys.executable
@@ -49,7 +51,7 @@ ENV = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1",
                                      + [os.environ.get("PYTHONPATH", "")])}
 
 
-def cells(only: str) -> List[Dict]:
+def cells(only: str, scale_n: Tuple[int, ...] = SCALE_N) -> List[Dict]:
     out = []
     if only in ("all", "table1"):
         for algo in ALGOS:
@@ -70,12 +72,30 @@ def cells(only: str) -> List[Dict]:
                                 adv_method="vc"))
                 out.append(dict(task=task, algo="maddpg", comm=comm, method="base",
                                 adv_method="vc"))
+    if only in ("all", "scale"):
+        for n in scale_n:
+            for comm in ("owc", "full"):
+                out.append(dict(task="simple_spread", algo="maddpg", comm=comm, method="vc",
+                                adv_method=None, n_agents=n))
     return out
+
+
+def cell_steps(c: Dict, args) -> int:
+    """Env steps of a cell: the main cells' budget (``--main-steps``) for MADDPG on
+    simple_spread, ``--steps`` for the others; a team of N != 3 gets the main budget in
+    agent-steps (3 x main steps / N), so N = 6 takes half the env steps of N = 3."""
+    n = c.get("n_agents", 3)
+    main = args.main_steps or args.steps
+    if n != 3:
+        return int(round(main * 3 / n))
+    return main if is_main(c) else args.steps
 
 
 def cell_name(c: Dict, seed: int) -> str:
     adv = f"_adv{c['adv_method']}" if c["adv_method"] and c["adv_method"] != c["method"] else ""
-    return f"{c['task']}_{c['algo']}_{c['comm']}_{c['method']}{adv}_s{seed}"
+    n = c.get("n_agents", 3)  # the paper's N = 3 keeps the names it always had
+    team = f"_n{n}" if n != 3 else ""
+    return f"{c['task']}{team}_{c['algo']}_{c['comm']}_{c['method']}{adv}_s{seed}"
 
 
 def cell_done(runs: Path, name: str) -> bool:
@@ -115,8 +135,9 @@ def _run(cmd: List[str], log, what: str) -> None:
 def run_cell(c: Dict, seed: int, args) -> Dict:
     """Train one cell (resuming its checkpoint if any), evaluate it, write its eval.json."""
     name = cell_name(c, seed)
-    steps = args.main_steps if (is_main(c) and args.main_steps) else args.steps
-    episodes = args.main_episodes if (is_main(c) and args.main_episodes) else args.episodes
+    steps = cell_steps(c, args)
+    big = is_main(c) or c.get("n_agents", 3) != 3  # the claims' cells: main episodes
+    episodes = args.main_episodes if (big and args.main_episodes) else args.episodes
     runs = Path(args.runs_dir)
     ev = runs / name / "eval.json"
     if cell_done(runs, name):  # finished by another invocation since plan() looked
@@ -127,6 +148,7 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
            "false", "--final-eval-episodes", "0"]
     if c["adv_method"]:
         cmd += ["--adv-method", c["adv_method"]]
+    cmd += ["--n-agents", str(c.get("n_agents", 3))]
     cmd += shlex.split(args.train_args)
     if (runs / name / "checkpoint").exists():
         cmd += ["--resume"]
@@ -142,7 +164,8 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
     summ = runs / name / "summary.json"  # the run's own wall time, summed over resumes
     if summ.exists():
         train_s = json.loads(summ.read_text()).get("train_wall_s", train_s)
-    res.update(seed=seed, steps=steps, train_wall_s=round(train_s, 1), name=name)
+    res.update(seed=seed, steps=steps, train_wall_s=round(train_s, 1), name=name,
+               n_agents=c.get("n_agents", 3))
     ev.write_text(json.dumps(res, sort_keys=True))
     print(f"{name}: {res['success_rate']:.1f} +- {res['ci95']:.1f}  ({train_s:.0f} s)",
           flush=True)
@@ -160,8 +183,13 @@ def main() -> None:
                    help="steps of the 6 MADDPG simple_spread cells (default --steps)")
     p.add_argument("--main-episodes", type=int, default=None,
                    help="evaluation episodes of those cells (default --episodes)")
-    p.add_argument("--only", choices=["all", "table1", "fig6", "main"], default="all",
-                   help="main = the 6 MADDPG simple_spread cells")
+    p.add_argument("--only", choices=["all", "table1", "fig6", "main", "scale"],
+                   default="all", help="main = the 6 MADDPG simple_spread cells; scale = "
+                   "OWC + vc and Full + vc with N = --n-agents (3 x main steps / N each)")
+    p.add_argument("--algos", nargs="+", choices=ALGOS, default=ALGOS,
+                   help="only cells of these algorithms")
+    p.add_argument("--n-agents", nargs="+", type=int, default=None,
+                   help=f"team sizes of the scale cells (default {' '.join(map(str, SCALE_N))})")
     p.add_argument("--comms", nargs="+", choices=COMMS, default=COMMS,
                    help="only cells of these comm modes")
     p.add_argument("--methods", nargs="+", choices=["vc", "base"], default=["vc", "base"],
@@ -199,9 +227,14 @@ def main() -> None:
     ray = import_ray() if args.ray and not args.report else None
     command = args.command or "python benchmarks/paper_grid.py " + shlex.join(sys.argv[1:])
     pick = "all" if args.only == "main" else args.only
-    jobs = [(c, s) for s in args.seeds for c in cells(pick)
+    if args.n_agents is not None:
+        if any(n < 2 or n == 3 for n in args.n_agents):
+            p.error(f"--n-agents {args.n_agents}: team sizes of the scale cells are >= 2 and "
+                    "not 3 (N = 3 is the main grid's)")
+    scale_n = tuple(args.n_agents or SCALE_N)
+    jobs = [(c, s) for s in args.seeds for c in cells(pick, scale_n)
             if (args.only != "main" or is_main(c)) and c["comm"] in args.comms
-            and c["method"] in args.methods]
+            and c["method"] in args.methods and c["algo"] in args.algos]
     jobs.sort(key=lambda j: (not is_main(j[0]), j[1]))  # the claims' cells first
     machine = machine_info(1)
     print(machine_line(1) + " (each cell: one training process, 1 torch and 1 numba thread)",

@@ -20,3 +20,47 @@ def test_curve_steps_to_and_last_band(tmp_path):
     assert steps_to(pts, 90) is None
     assert last_band(pts) == 1.0  # last 20 %: 400K and 500K -> (86 - 84) / 2
     assert curve(tmp_path / "missing") == [] and last_band([]) is None
+
+
+def _row(comm, n, seed, success, steps=800000):
+    return {"task": "simple_spread", "algo": "maddpg", "comm": comm, "method": "vc",
+            "adv_method": None, "seed": seed, "steps": steps, "success_rate": success,
+            "ci95": 0.5, "success_r02": success + 5, "reached_any": 95.0, "all_covered": 50.0,
+            "train_wall_s": 3000.0, "n_agents": n,
+            "name": f"simple_spread{'' if n == 3 else f'_n{n}'}_maddpg_{comm}_vc_s{seed}"}
+
+
+def test_team_size_rows_stay_out_of_table_one_and_fill_the_scale_table(tmp_path):
+    from grid_report import aggregate, scale_table
+    rows = [_row("owc", 3, 0, 85.0), _row("full", 3, 0, 86.0),
+            _row("owc", 4, 0, 80.0, 600000), _row("owc", 4, 1, 82.0, 600000),
+            _row("full", 4, 0, 84.0, 600000)]
+    del rows[0]["n_agents"]  # a row from before the field is the paper's N = 3
+    main = aggregate(rows)
+    assert main[("simple_spread", "maddpg", "owc", "vc", None)]["mean"] == 85.0  # no N = 4 row
+    assert aggregate(rows, 4)[("simple_spread", "maddpg", "owc", "vc", None)]["n"] == 2
+    lines = scale_table(rows, tmp_path)
+    body = [ln for ln in lines[2:]]
+    assert [ln.split(" | ")[0:3] for ln in body] == [["| 3", "owc", "1"], ["| 3", "full", "1"],
+                                                     ["| 4", "owc", "2"], ["| 4", "full", "1"]]
+    assert body[2].endswith("| +3.0 |") and body[0].endswith("| +1.0 |")  # Full - OWC, per N
+    assert "81.0 +- " in body[2] and "| 600000 |" in body[2]
+    assert all("N = 6" not in ln and not ln.startswith("| 6") for ln in lines)  # none run
+
+
+def test_scale_cells_names_and_agent_step_budget():
+    import argparse
+    import paper_grid
+    args = argparse.Namespace(steps=200000, main_steps=900000)
+    scale = [c for c in paper_grid.cells("scale", (4, 6))]
+    assert {(c["n_agents"], c["comm"]) for c in scale} == {(4, "owc"), (4, "full"),
+                                                          (6, "owc"), (6, "full")}
+    assert not any(paper_grid.is_main(c) for c in scale)  # Table I keeps N = 3 only
+    c6 = next(c for c in scale if c["n_agents"] == 6 and c["comm"] == "owc")
+    assert paper_grid.cell_name(c6, 1) == "simple_spread_n6_maddpg_owc_vc_s1"
+    assert paper_grid.cell_steps(c6, args) == 450000  # 3 x 900K / 6 agent-steps
+    main = next(c for c in paper_grid.cells("table1") if paper_grid.is_main(c))
+    assert paper_grid.cell_name(main, 0) == "simple_spread_maddpg_full_vc_s0"
+    assert paper_grid.cell_steps(main, args) == 900000
+    other = next(c for c in paper_grid.cells("table1") if c["algo"] == "ddpg")
+    assert paper_grid.cell_steps(other, args) == 200000
