@@ -258,31 +258,51 @@ def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = N
     lines += scale_table(rows, runs)
     (res_dir / "table1.md").write_text("\n".join(lines) + "\n")
     plot_fig6(agg, res_dir / "fig6.png")
-    plot_curves(agg, runs, res_dir / "learning_curves.png")
+    plot_curves(agg, runs, res_dir / "learning_curves.png", rows)
 
 
-def plot_curves(agg: Dict, runs: Path, path: Path) -> None:
-    """Evaluation success (0.1 m at step 20) vs env steps, every MADDPG simple_spread run."""
+def plot_curves(agg: Dict, runs: Path, path: Path, rows: Optional[List[Dict]] = None) -> None:
+    """Evaluation success (0.1 m at step 20) vs env steps, every MADDPG simple_spread run; with
+    team-size runs among ``rows``, a second panel: OWC / Full + vc at every N vs agent-steps."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for comm in COMMS:
+    sizes = sorted({r.get("n_agents", 3) for r in rows or []} - {3})
+    fig, axes = plt.subplots(1, 2 if sizes else 1, figsize=(12 if sizes else 7, 4),
+                             squeeze=False)
+    ax = axes[0, 0]
+    marks = "o^s"  # one marker per seed; one colour per comm (left) or team size (right)
+    for ci, comm in enumerate(COMMS):
         for method, ls in (("vc", "-"), ("base", "--")):
             a = agg.get(("simple_spread", "maddpg", comm, method, None))
             for r in (a["rows"] if a else []):
                 pts = curve(runs / r["name"])
                 if pts:
-                    ax.plot([s / 1e6 for s, _ in pts], [v for _, v in pts], ls=ls, marker=".",
+                    ax.plot([s / 1e6 for s, _ in pts], [v for _, v in pts], ls=ls, ms=4,
+                            marker=marks[r["seed"] % 3], color=f"C{ci}",
                             label=f"{comm} {method} s{r['seed']}")
-    ax.axhline(85, color="grey", lw=0.8, ls=":")
     ax.set_xlabel("env steps (M)")
-    ax.set_ylabel("landmarks covered at step 20 (%)")
-    ax.set_ylim(0, 100)
-    ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7, ncol=2)
     ax.set_title("MADDPG simple_spread: 500-episode evaluations during training", fontsize=9)
+    if sizes:
+        ax2 = axes[0, 1]
+        for ni, n in enumerate([3] + sizes):
+            for comm, ls in (("owc", "-"), ("full", "--")):
+                a = aggregate(rows, n).get(("simple_spread", "maddpg", comm, "vc", None))
+                for r in (a["rows"] if a else []):
+                    pts = curve(runs / r["name"])
+                    if pts:
+                        ax2.plot([s * n / 1e6 for s, _ in pts], [v for _, v in pts], ls=ls,
+                                 ms=4, marker=marks[r["seed"] % 3], color=f"C{ni + 3}",
+                                 label=f"N={n} {comm} vc s{r['seed']}")
+        ax2.set_xlabel("agent-steps (M) = env steps x N")
+        ax2.set_title("MADDPG + vc by team size (same agent-step budget)", fontsize=9)
+    for ax in axes[0]:
+        ax.axhline(85, color="grey", lw=0.8, ls=":")
+        ax.set_ylabel("landmarks covered at step 20 (%)")
+        ax.set_ylim(0, 100)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 

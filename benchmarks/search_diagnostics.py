@@ -65,7 +65,7 @@ def true_views(pos, radius, view_dir, angles, fov, a):
 def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
     from owc_policy.learning import policy as policy_mod
     from owc_policy.learning.evaluate import env_config
-    from owc_policy.learning.vc import angle_to_bin, arc_centre, candidate_angles
+    from owc_policy.learning.vc import angle_to_bin, arc_centre, candidate_angles, with_theta
     from owc_sim.core import make_env
     env = make_env(env_config(cfg, episodes, seed))
     a, fov = env.n_agents, math.radians(cfg.fov_deg)
@@ -78,8 +78,10 @@ def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
             return chosen["bins"].reshape(-1)
         s = chosen["views"].reshape(hist.shape[0], angles.numel(), -1)  # [N, K, M]
         n, k, m = s.shape
+        if g.theta_input:  # this g scores (view, candidate angle): the search's own pairs
+            s = with_theta(g, s, angles.to(s.device).expand(n, k))
         q = g(hist_g[:, None].expand(n, k, hist_g.shape[-1]).reshape(n * k, -1),
-              s.reshape(n * k, m))
+              s.reshape(n * k, s.shape[-1]))
         return arc_centre(torch.sigmoid(q).reshape(n, k))
 
     saved = policy_mod.search

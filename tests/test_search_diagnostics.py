@@ -1,0 +1,33 @@
+"""benchmarks/search_diagnostics.py scores every mode on the checkpoints it is meant for,
+including a g that takes the candidate angle (g_theta_input, today's default), and the oracle
+mode is what its name promises: the chosen direction is the assigned landmark's bearing."""
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from owc_policy.learning.config import TrainConfig
+from owc_policy.learning.evaluate import env_config
+from owc_policy.learning.features import EnvSpec
+from owc_policy.learning.policy import Policy
+from owc_sim.core import make_env
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import search_diagnostics  # noqa: E402
+
+
+@pytest.mark.parametrize("theta_input", [True, False])
+def test_every_mode_runs_and_the_oracle_faces_the_assigned_landmark(theta_input):
+    torch.manual_seed(0)
+    cfg = TrainConfig(mlp_hidden=32, fg_hidden=32, conv_filters=8, max_steps=4,
+                      g_theta_input=theta_input, g_cone_deg=30 if theta_input else None)
+    pol = Policy(cfg, EnvSpec.from_env(make_env(env_config(cfg, 2, 0)))).eval()
+    got = {m: search_diagnostics.run(pol, cfg, m, episodes=6, seed=1)
+           for m in search_diagnostics.MODES}
+    for r in got.values():
+        assert 0.0 <= r["success"] <= 100.0 and 0.0 <= r["landmark_in_view"] <= 100.0
+    # 36 candidates, 10 deg apart: the oracle turns within half a bin of the bearing
+    assert got["oracle"]["median_error_deg"] <= 5.0
+    assert got["oracle"]["landmark_in_view"] == 100.0
+    assert got["search"]["median_error_deg"] > got["oracle"]["median_error_deg"]
