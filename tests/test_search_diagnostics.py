@@ -31,3 +31,19 @@ def test_every_mode_runs_and_the_oracle_faces_the_assigned_landmark(theta_input)
     assert got["oracle"]["median_error_deg"] <= 5.0
     assert got["oracle"]["landmark_in_view"] == 100.0
     assert got["search"]["median_error_deg"] > got["oracle"]["median_error_deg"]
+
+
+def test_relabel_probe_collects_every_candidates_true_view():
+    import f_relabel_probe
+    torch.manual_seed(0)
+    cfg = TrainConfig(mlp_hidden=32, fg_hidden=32, conv_filters=8, max_steps=3)
+    env = make_env(env_config(cfg, 2, 0))
+    pol = Policy(cfg, EnvSpec.from_env(env)).eval()
+    x, y = f_relabel_probe.collect(pol, cfg, episodes=5, seed=3)
+    rows = 5 * env.n_agents * cfg.max_steps                  # one per agent-step
+    assert x.shape[0] == rows and y.shape == (rows, cfg.n_directions, env.n_entities)
+    assert set(y.unique().tolist()) <= {0.0, 1.0} and 0 < y.mean() < 1
+    per = y.reshape(cfg.max_steps, 5, env.n_agents, cfg.n_directions, env.n_entities)
+    for i in range(env.n_agents):                            # an agent never sees itself
+        assert per[:, :, i, :, i].sum() == 0
+    assert 0.0 <= f_relabel_probe.agreement(pol.teams[0].f, x, y) <= 1.0
