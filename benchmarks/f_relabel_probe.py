@@ -91,7 +91,8 @@ def main() -> None:
     cfg, _, policy, _ = load(args.checkpoint)
     if cfg.task != "simple_spread" or cfg.method != "vc" or cfg.f_theta_input:
         p.error(f"{args.checkpoint}: a simple_spread vc checkpoint with the per-candidate f "
-                f"(f_theta_input false) is needed; this one is {cfg.task} / {cfg.method}")
+                f"(f_theta_input false) is needed; this one is {cfg.task} / {cfg.method}, "
+                f"f_theta_input {cfg.f_theta_input}")
     policy.eval()
     print(machine_line(1), flush=True)
     x, y = collect(policy, cfg, args.episodes, args.seed + 1)

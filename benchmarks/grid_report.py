@@ -19,6 +19,7 @@ from owc_common.stats import mean_ci95
 REPO = Path(__file__).resolve().parents[1]
 ALGOS = ["maddpg", "ddpg", "rmaddpg", "marl_trans"]
 COMMS = ["full", "owc", "none"]
+PAPER_N = 3  # the paper's team size: Table I and Fig. 6 cells
 SCALE_N = (4, 6)  # team sizes of the scale grid (beyond the paper, which has N = 3 only)
 # Table I of the paper (success rate %, +- as printed), simple_spread, N = 3.
 PAPER_T1 = {
@@ -32,10 +33,14 @@ EXTRA = [("success_r02", "0.2 m"), ("reached_any", "reached any step"),
          ("all_covered", "all covered")]
 
 
+def team_size(c: Dict) -> int:
+    """N of a cell or an eval row; one without the field (older runs, Table I) is PAPER_N."""
+    return c.get("n_agents", PAPER_N)
+
+
 def is_main(c: Dict) -> bool:
     """The cells the issue's claims are about: MADDPG on simple_spread, the paper's N = 3."""
-    return c["task"] == "simple_spread" and c["algo"] == "maddpg" and \
-        c.get("n_agents", 3) == 3
+    return c["task"] == "simple_spread" and c["algo"] == "maddpg" and team_size(c) == PAPER_N
 
 
 def curve(run_dir: Path) -> List[tuple]:
@@ -79,12 +84,12 @@ def _mean_ci(values: List[float], ci_one: float):
     return mean_ci95(values)
 
 
-def aggregate(rows: List[Dict], n_agents: int = 3) -> Dict:
+def aggregate(rows: List[Dict], n_agents: int = PAPER_N) -> Dict:
     """(task, algo, comm, method, adv_method) -> means over seeds, of the runs with a team of
     ``n_agents`` (a row without the field is the paper's N = 3)."""
     groups: Dict = {}
     for r in rows:
-        if r.get("n_agents", 3) != n_agents:
+        if team_size(r) != n_agents:
             continue
         key = (r["task"], r["algo"], r["comm"], r["method"], r["adv_method"])
         groups.setdefault(key, []).append(r)
@@ -145,6 +150,18 @@ def _fmt(a: Optional[Dict]) -> str:
     return f"{a['mean']:.1f} +- {a['ci']:.1f}" if a else "not run"
 
 
+def _run_columns(a: Dict, runs: Path) -> Dict[str, str]:
+    """The table cells of an aggregate that come from its runs: the EXTRA metrics, and per
+    seed (joined by '/') the steps to 80 / 85 %, the last-20 % band and the train minutes."""
+    pts = [curve(runs / r["name"]) for r in a["rows"]]
+    return {"extra": " | ".join(f"{a[k]:.1f}" for k, _ in EXTRA),
+            "s80": "/".join(fmt_steps_to(p, 80) for p in pts),
+            "s85": "/".join(fmt_steps_to(p, 85) for p in pts),
+            "band": "/".join("-" if b is None else f"{b:.1f}" for b in map(last_band, pts)),
+            "mins": "/".join(f"{r.get('train_wall_s', float('nan')) / 60:.0f}"
+                             for r in a["rows"])}
+
+
 def main_table(agg: Dict, refs: Dict, runs: Path) -> List[str]:
     """The MADDPG simple_spread rows with every metric, the curves' figures, the references."""
     lines = ["| comm | method | seeds | steps | success 0.1 m % | 0.2 m % | reached any step % | "
@@ -156,15 +173,9 @@ def main_table(agg: Dict, refs: Dict, runs: Path) -> List[str]:
             if not a:
                 lines.append(f"| {comm} | {method} | - | - | not run | | | | | | | |")
                 continue
-            pts = [curve(runs / r["name"]) for r in a["rows"]]
-            s80, s85 = ("/".join(fmt_steps_to(p, lv) for p in pts) for lv in (80, 85))
-            band = [last_band(p) for p in pts]
-            mins = "/".join(f"{r.get('train_wall_s', float('nan')) / 60:.0f}" for r in a["rows"])
-            lines.append(
-                f"| {comm} | {method} | {a['n']} | {a['rows'][0]['steps']} | {_fmt(a)} | "
-                + " | ".join(f"{a[k]:.1f}" for k, _ in EXTRA)
-                + f" | {s80} | {s85} | "
-                + "/".join("-" if b is None else f"{b:.1f}" for b in band) + f" | {mins} |")
+            c = _run_columns(a, runs)
+            lines.append(f"| {comm} | {method} | {a['n']} | {a['rows'][0]['steps']} | {_fmt(a)} | "
+                         f"{c['extra']} | {c['s80']} | {c['s85']} | {c['band']} | {c['mins']} |")
     for name, comms in (("scripted", COMMS), ("random", ["owc"])):
         for comm in comms:  # random actions ignore what is heard: one row
             r = refs[name][comm]
@@ -180,22 +191,19 @@ def scale_table(rows: List[Dict], runs: Path) -> List[str]:
     lines = ["| N | comm | seeds | env steps | success 0.1 m % | 0.2 m % | reached any step % | "
              "all covered % | steps to 80 % | steps to 85 % | train min | Full - OWC |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for n in sorted({r.get("n_agents", 3) for r in rows}):
+    for n in sorted({team_size(r) for r in rows}):
         agg = aggregate(rows, n)
         got = {c: agg.get(("simple_spread", "maddpg", c, "vc", None)) for c in ("owc", "full")}
-        if n != 3 and not any(got.values()):
+        if n != PAPER_N and not any(got.values()):
             continue
         gap = f"{got['full']['mean'] - got['owc']['mean']:+.1f}" if all(got.values()) else "-"
         for comm, a in got.items():
             if not a:
                 lines.append(f"| {n} | {comm} | - | - | not run | | | | | | | {gap} |")
                 continue
-            pts = [curve(runs / r["name"]) for r in a["rows"]]
-            s80, s85 = ("/".join(fmt_steps_to(p, lv) for p in pts) for lv in (80, 85))
-            mins = "/".join(f"{r.get('train_wall_s', float('nan')) / 60:.0f}" for r in a["rows"])
+            c = _run_columns(a, runs)
             lines.append(f"| {n} | {comm} | {a['n']} | {a['rows'][0]['steps']} | {_fmt(a)} | "
-                         + " | ".join(f"{a[k]:.1f}" for k, _ in EXTRA)
-                         + f" | {s80} | {s85} | {mins} | {gap} |")
+                         f"{c['extra']} | {c['s80']} | {c['s85']} | {c['mins']} | {gap} |")
     return lines
 
 
@@ -207,7 +215,7 @@ def write_csv(rows: List[Dict], path: Path) -> None:
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
         for r in sorted(rows, key=lambda r: r["name"]):
-            w.writerow({"n_agents": 3, **r})
+            w.writerow({**r, "n_agents": team_size(r)})
 
 
 def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = None,
@@ -267,33 +275,23 @@ def plot_curves(agg: Dict, runs: Path, path: Path, rows: Optional[List[Dict]] = 
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    sizes = sorted({r.get("n_agents", 3) for r in rows or []} - {3})
+    sizes = sorted({team_size(r) for r in rows or []} - {PAPER_N})
     fig, axes = plt.subplots(1, 2 if sizes else 1, figsize=(12 if sizes else 7, 4),
                              squeeze=False)
     ax = axes[0, 0]
-    marks = "o^s"  # one marker per seed; one colour per comm (left) or team size (right)
     for ci, comm in enumerate(COMMS):
         for method, ls in (("vc", "-"), ("base", "--")):
-            a = agg.get(("simple_spread", "maddpg", comm, method, None))
-            for r in (a["rows"] if a else []):
-                pts = curve(runs / r["name"])
-                if pts:
-                    ax.plot([s / 1e6 for s, _ in pts], [v for _, v in pts], ls=ls, ms=4,
-                            marker=marks[r["seed"] % 3], color=f"C{ci}",
-                            label=f"{comm} {method} s{r['seed']}")
+            _plot_runs(ax, agg.get(("simple_spread", "maddpg", comm, method, None)), runs, 1,
+                       f"{comm} {method}", ls=ls, color=f"C{ci}")
     ax.set_xlabel("env steps (M)")
     ax.set_title("MADDPG simple_spread: 500-episode evaluations during training", fontsize=9)
     if sizes:
         ax2 = axes[0, 1]
-        for ni, n in enumerate([3] + sizes):
+        for ni, n in enumerate([PAPER_N] + sizes):
+            agg_n = aggregate(rows, n)
             for comm, ls in (("owc", "-"), ("full", "--")):
-                a = aggregate(rows, n).get(("simple_spread", "maddpg", comm, "vc", None))
-                for r in (a["rows"] if a else []):
-                    pts = curve(runs / r["name"])
-                    if pts:
-                        ax2.plot([s * n / 1e6 for s, _ in pts], [v for _, v in pts], ls=ls,
-                                 ms=4, marker=marks[r["seed"] % 3], color=f"C{ni + 3}",
-                                 label=f"N={n} {comm} vc s{r['seed']}")
+                _plot_runs(ax2, agg_n.get(("simple_spread", "maddpg", comm, "vc", None)), runs,
+                           n, f"N={n} {comm} vc", ls=ls, color=f"C{ni + 3}")
         ax2.set_xlabel("agent-steps (M) = env steps x N")
         ax2.set_title("MADDPG + vc by team size (same agent-step budget)", fontsize=9)
     for ax in axes[0]:
@@ -305,6 +303,16 @@ def plot_curves(agg: Dict, runs: Path, path: Path, rows: Optional[List[Dict]] = 
             ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+
+
+def _plot_runs(ax, a: Optional[Dict], runs: Path, x_per_step: int, label: str, **style) -> None:
+    """One curve per seed of aggregate ``a`` (x = env steps x ``x_per_step``, in M); one
+    marker per seed, the colour and line style from ``style``."""
+    for r in (a["rows"] if a else []):
+        pts = curve(runs / r["name"])
+        if pts:
+            ax.plot([s * x_per_step / 1e6 for s, _ in pts], [v for _, v in pts], ms=4,
+                    marker="o^s"[r["seed"] % 3], label=f"{label} s{r['seed']}", **style)
 
 
 def plot_fig6(agg: Dict, path: Path) -> None:

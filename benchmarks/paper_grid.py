@@ -41,7 +41,8 @@ from typing import Dict, List, Tuple
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
-from grid_report import ALGOS, COMMS, SCALE_N, is_main, write_outputs  # noqa: E402
+from grid_report import (ALGOS, COMMS, PAPER_N, SCALE_N, is_main, team_size,  # noqa: E402
+                         write_outputs)
 from grid_runners import GridProgress, import_ray, ray_init, run_local, run_ray  # noqa: E402
 from machine import machine_info, machine_line  # noqa: E402
 PY = sys.executable
@@ -84,17 +85,17 @@ def cell_steps(c: Dict, args) -> int:
     """Env steps of a cell: the main cells' budget (``--main-steps``) for MADDPG on
     simple_spread, ``--steps`` for the others; a team of N != 3 gets the main budget in
     agent-steps (3 x main steps / N), so N = 6 takes half the env steps of N = 3."""
-    n = c.get("n_agents", 3)
+    n = team_size(c)
     main = args.main_steps or args.steps
-    if n != 3:
-        return int(round(main * 3 / n))
+    if n != PAPER_N:
+        return int(round(main * PAPER_N / n))
     return main if is_main(c) else args.steps
 
 
 def cell_name(c: Dict, seed: int) -> str:
     adv = f"_adv{c['adv_method']}" if c["adv_method"] and c["adv_method"] != c["method"] else ""
-    n = c.get("n_agents", 3)  # the paper's N = 3 keeps the names it always had
-    team = f"_n{n}" if n != 3 else ""
+    n = team_size(c)  # the paper's N = 3 keeps the names it always had
+    team = f"_n{n}" if n != PAPER_N else ""
     return f"{c['task']}{team}_{c['algo']}_{c['comm']}_{c['method']}{adv}_s{seed}"
 
 
@@ -136,7 +137,7 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
     """Train one cell (resuming its checkpoint if any), evaluate it, write its eval.json."""
     name = cell_name(c, seed)
     steps = cell_steps(c, args)
-    big = is_main(c) or c.get("n_agents", 3) != 3  # the claims' cells: main episodes
+    big = is_main(c) or team_size(c) != PAPER_N  # the claims' cells: main episodes
     episodes = args.main_episodes if (big and args.main_episodes) else args.episodes
     runs = Path(args.runs_dir)
     ev = runs / name / "eval.json"
@@ -148,7 +149,7 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
            "false", "--final-eval-episodes", "0"]
     if c["adv_method"]:
         cmd += ["--adv-method", c["adv_method"]]
-    cmd += ["--n-agents", str(c.get("n_agents", 3))]
+    cmd += ["--n-agents", str(team_size(c))]
     cmd += shlex.split(args.train_args)
     if (runs / name / "checkpoint").exists():
         cmd += ["--resume"]
@@ -165,7 +166,7 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
     if summ.exists():
         train_s = json.loads(summ.read_text()).get("train_wall_s", train_s)
     res.update(seed=seed, steps=steps, train_wall_s=round(train_s, 1), name=name,
-               n_agents=c.get("n_agents", 3))
+               n_agents=team_size(c))
     ev.write_text(json.dumps(res, sort_keys=True))
     print(f"{name}: {res['success_rate']:.1f} +- {res['ci95']:.1f}  ({train_s:.0f} s)",
           flush=True)
@@ -228,7 +229,7 @@ def main() -> None:
     command = args.command or "python benchmarks/paper_grid.py " + shlex.join(sys.argv[1:])
     pick = "all" if args.only == "main" else args.only
     if args.n_agents is not None:
-        if any(n < 2 or n == 3 for n in args.n_agents):
+        if any(n < 2 or n == PAPER_N for n in args.n_agents):
             p.error(f"--n-agents {args.n_agents}: team sizes of the scale cells are >= 2 and "
                     "not 3 (N = 3 is the main grid's)")
     scale_n = tuple(args.n_agents or SCALE_N)
