@@ -207,15 +207,38 @@ def scale_table(rows: List[Dict], runs: Path) -> List[str]:
     return lines
 
 
+def belief_table(agg: Dict) -> List[str]:
+    """Every simple_spread vc aggregate (N = 3) whose runs were also evaluated with the search
+    scoring f's belief (eval_belief.json): map vs belief on the same checkpoints and episodes,
+    and the base cell beside."""
+    lines = ["| algorithm | comm | seeds | vc, map % | vc, belief % | belief - map | base % | "
+             "belief - base |", "|---|---|---|---|---|---|---|---|"]
+    for algo in ALGOS:
+        for comm in COMMS:
+            a = agg.get(("simple_spread", algo, comm, "vc", None))
+            rs = [r for r in (a["rows"] if a else []) if "belief" in r]
+            if not rs:
+                continue
+            vals = [r["belief"]["success_rate"] for r in rs]
+            mean, ci = _mean_ci(vals, rs[0]["belief"]["ci95"])
+            m_map = sum(r["success_rate"] for r in rs) / len(rs)
+            b = agg.get(("simple_spread", algo, comm, "base", None))
+            gap = f"{mean - b['mean']:+.1f}" if b else "-"
+            lines.append(f"| {NAMES[algo]} | {comm} | {len(rs)} | {m_map:.1f} | {mean:.1f} +- "
+                         f"{ci:.1f} | {mean - m_map:+.1f} | {_fmt(b)} | {gap} |")
+    return lines
+
+
 def write_csv(rows: List[Dict], path: Path) -> None:
     keys = ["task", "n_agents", "algo", "comm", "method", "adv_method", "seed", "steps", "episodes",
             "success_rate", "ci95", "success_r02", "reached_any", "all_covered", "mean_reward",
-            "arrival_10", "arrival_20", "train_wall_s", "name"]
+            "arrival_10", "arrival_20", "success_belief", "train_wall_s", "name"]
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
         for r in sorted(rows, key=lambda r: r["name"]):
-            w.writerow({**r, "n_agents": team_size(r)})
+            belief = r.get("belief", {}).get("success_rate")  # vc cells: --vc-score belief
+            w.writerow({**r, "n_agents": team_size(r), "success_belief": belief})
 
 
 def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = None,
@@ -264,6 +287,13 @@ def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = N
               "half the env steps; success is still the fraction of landmarks (N of them) "
               "covered at step 20.", ""]
     lines += scale_table(rows, runs)
+    belief = belief_table(agg)
+    if len(belief) > 2:
+        lines += ["", "## Search scoring f's belief (ours, acting only)", "",
+                  "The same final checkpoints and evaluation episodes, with g scoring f's "
+                  "probabilities instead of its views binarised at 0.5 (`evaluate --vc-score "
+                  "belief`, TrainConfig.vc_score; `paper_grid.py --belief-eval`). 'vc, map' is "
+                  "the tables' number above (mean over the same seeds).", ""] + belief
     (res_dir / "table1.md").write_text("\n".join(lines) + "\n")
     plot_fig6(agg, res_dir / "fig6.png")
     plot_curves(agg, runs, res_dir / "learning_curves.png", rows)

@@ -110,7 +110,7 @@ def plan(jobs: List[Tuple[Dict, int]], runs: Path) -> Tuple[List[Tuple[Dict, int
     return todo, len(jobs) - len(todo)
 
 
-ARCHIVED = ("eval.json", "metrics.csv", "config.json", "summary.json")
+ARCHIVED = ("eval.json", "eval_belief.json", "metrics.csv", "config.json", "summary.json")
 
 
 def archive_cells(runs: Path, names: List[str], dest: Path) -> None:
@@ -124,6 +124,23 @@ def archive_cells(runs: Path, names: List[str], dest: Path) -> None:
         for f in ARCHIVED:
             if (runs / name / f).exists():
                 shutil.copyfile(runs / name / f, out / f)
+
+
+def belief_evals(runs: Path, names: List[str], episodes: int) -> None:
+    """For each finished simple_spread vc cell in ``names`` that has its checkpoint and no
+    eval_belief.json yet: the same evaluation with the search scoring f's probabilities
+    (``evaluate --vc-score belief``, acting only: same networks, same episodes)."""
+    for name in names:
+        out, ck = runs / name / "eval_belief.json", runs / name / "checkpoint"
+        row = json.loads((runs / name / "eval.json").read_text())
+        if row["task"] != "simple_spread" or row["method"] != "vc" or out.exists() \
+                or not ck.exists():
+            continue
+        with open(runs / name / "train.log", "a") as log:
+            _run([PY, "-m", "owc_policy.learning.evaluate", "--checkpoint", str(ck),
+                  "--episodes", str(episodes), "--vc-score", "belief", "--progress", "false",
+                  "--out", str(out)], log, f"{name}: belief evaluation")
+        print(f"{name}: belief {json.loads(out.read_text())['success_rate']:.1f}", flush=True)
 
 
 def _run(cmd: List[str], log, what: str) -> None:
@@ -218,6 +235,11 @@ def main() -> None:
                         "to ARCHIVE/<cell>/, e.g. results/runs, so "
                         "the outputs can be rebuilt on a clean clone: --report --runs-dir "
                         "results/runs (checkpoints and TensorBoard files stay in runs/)")
+    p.add_argument("--belief-eval", action="store_true",
+                   help="before the report, evaluate every finished simple_spread vc cell "
+                        "(that has its checkpoint) again with the search scoring f's belief "
+                        "(evaluate --vc-score belief; its eval_belief.json), --main-episodes "
+                        "episodes")
     p.add_argument("--command", default=None, help="command line to record in table1.md")
     args = p.parse_args()
     if (args.address or args.gpus_per_cell) and not args.ray:
@@ -265,9 +287,17 @@ def main() -> None:
                           "machine": machine}))
         raise SystemExit(1 if failed else 0)
     # the outputs always cover every finished cell under runs_dir (all seeds, all runs)
-    rows: List[Dict] = [json.loads(p.read_text())
-                        for p in sorted(args.runs_dir.glob("*/eval.json"))]
-    rows = [r for r in rows if "seed" in r]
+    if args.belief_eval:
+        belief_evals(args.runs_dir, [p.parent.name for p in sorted(args.runs_dir.glob(
+            "*/eval.json"))], args.main_episodes or args.episodes)
+    rows: List[Dict] = []
+    for ev in sorted(args.runs_dir.glob("*/eval.json")):
+        r = json.loads(ev.read_text())
+        if "seed" not in r:
+            continue
+        if (ev.parent / "eval_belief.json").exists():  # the same checkpoint, belief search
+            r["belief"] = json.loads((ev.parent / "eval_belief.json").read_text())
+        rows.append(r)
     for r in rows:
         r.setdefault("adv_method", None)
         if r["task"] == "simple_spread" or r.get("adv_method") == r.get("method") and \

@@ -8,6 +8,8 @@ step length s is kept and theta comes from
   scores it),
 - ``true_view``: g scores the *true* next topology of each candidate (an entity is in view
   when its disc overlaps the FOV; occlusion ignored): what a perfect f would give,
+- ``soft_view``: the shipped search scoring f's probabilities instead of its views binarised
+  at 0.5 (TrainConfig.vc_score ``belief``, ``evaluate --vc-score belief``),
 - ``oracle``: the candidate nearest the bearing of the agent's landmark in the best
   one-to-one assignment of agents to landmarks (privileged: an upper bound for the search).
 Beside each: the success (0.1 m at step 20), and over agent-steps more than 0.1 m from the
@@ -35,7 +37,7 @@ import torch  # noqa: E402
 sys.path.insert(0, str(REPO / "benchmarks"))
 from machine import machine_info, machine_line  # noqa: E402
 
-MODES = ("search", "true_view", "oracle")
+MODES = ("search", "true_view", "soft_view", "oracle")
 
 
 def assigned_bearing(pos: torch.Tensor, a: int):
@@ -63,6 +65,8 @@ def true_views(pos, radius, view_dir, angles, fov, a):
 
 @torch.no_grad()
 def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
+    if mode not in MODES:
+        raise ValueError(f"search_diagnostics: mode {mode!r}: allowed {', '.join(MODES)}")
     from owc_policy.learning import policy as policy_mod
     from owc_policy.learning.evaluate import env_config
     from owc_policy.learning.vc import angle_to_bin, arc_centre, candidate_angles, with_theta
@@ -73,9 +77,11 @@ def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
     angles = candidate_angles(cfg.n_directions)
     chosen = {}
 
-    def override(f, g, hist, hist_g, return_scores=False, aim="view"):
+    def override(f, g, hist, hist_g, return_scores=False, aim="view", score="map"):
         if mode == "oracle":
             return chosen["bins"].reshape(-1)
+        if mode == "soft_view":  # the shipped search with --vc-score belief
+            return saved(f, g, hist, hist_g, aim=aim, score="belief")
         s = chosen["views"].reshape(hist.shape[0], angles.numel(), -1)  # [N, K, M]
         n, k, m = s.shape
         if g.theta_input:  # this g scores (view, candidate angle): the search's own pairs

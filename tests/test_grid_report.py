@@ -64,3 +64,41 @@ def test_scale_cells_names_and_agent_step_budget():
     assert paper_grid.cell_steps(main, args) == 900000
     other = next(c for c in paper_grid.cells("table1") if c["algo"] == "ddpg")
     assert paper_grid.cell_steps(other, args) == 200000
+
+
+def test_belief_table_pairs_each_vc_cell_with_its_belief_evaluation_and_base():
+    from grid_report import aggregate, belief_table
+    rows = [_row("owc", 3, 0, 85.0), _row("owc", 3, 1, 86.0), _row("full", 3, 0, 86.0)]
+    rows[0]["belief"] = {"success_rate": 87.0, "ci95": 0.4}
+    rows[1]["belief"] = {"success_rate": 89.0, "ci95": 0.4}
+    base = {**_row("owc", 3, 0, 86.5), "method": "base", "name": "b"}
+    lines = belief_table(aggregate(rows + [base]))
+    assert len(lines) == 3  # header, rule, OWC only: the Full cell has no belief evaluation
+    cells = [c.strip() for c in lines[2].strip("|").split("|")]
+    assert cells[:4] == ["MADDPG", "owc", "2", "85.5"]  # map: the mean of the same two seeds
+    assert cells[4].startswith("88.0 +- ") and cells[5] == "+2.5"
+    assert cells[6].startswith("86.5") and cells[7] == "+1.5"  # belief - base
+
+
+def test_belief_evals_score_only_finished_vc_cells_once(tmp_path):
+    """paper_grid --belief-eval: a vc cell with its checkpoint gets eval_belief.json from
+    evaluate --vc-score belief; a base cell and a cell already done are left alone."""
+    import json
+    import paper_grid
+    from owc_policy.learning.train import main as train_main
+    train_main(["--steps", "160", "--num-envs", "8", "--learning-starts", "80", "--batch-size",
+                "32", "--mlp-hidden", "32", "--fg-hidden", "32", "--conv-filters", "8",
+                "--runs-dir", str(tmp_path), "--progress", "false", "--name", "vc",
+                "--final-eval-episodes", "0"])
+    (tmp_path / "vc" / "eval.json").write_text(json.dumps(_row("owc", 3, 0, 50.0)))
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "eval.json").write_text(json.dumps({**_row("owc", 3, 0, 50.0),
+                                                          "method": "base"}))
+    paper_grid.belief_evals(tmp_path, ["vc", "b"], episodes=8)
+    got = json.loads((tmp_path / "vc" / "eval_belief.json").read_text())
+    assert got["vc_score"] == "belief" and got["episodes"] == 8
+    assert not (tmp_path / "b" / "eval_belief.json").exists()
+    stamp = (tmp_path / "vc" / "eval_belief.json").stat().st_mtime_ns
+    paper_grid.belief_evals(tmp_path, ["vc"], episodes=8)  # done: not evaluated again
+    assert (tmp_path / "vc" / "eval_belief.json").stat().st_mtime_ns == stamp
+    assert "eval_belief.json" in paper_grid.ARCHIVED

@@ -257,3 +257,36 @@ def test_search_with_g_theta_scores_each_candidate():
     with pytest.raises(ValueError, match="pass theta"):
         g_loss(g, hist_g, s_hat[:, 0], torch.ones(n, dtype=torch.bool),
                torch.ones(n, dtype=torch.bool))
+
+
+@pytest.mark.parametrize("theta_input", [False, True])
+def test_belief_score_counts_an_entity_f_is_unsure_of(theta_input):
+    """Hand-built f / g: f gives entity 0 probability 0.45 at candidate 11 and ~0 elsewhere;
+    g rewards seeing it. Binarised at 0.5 (score map) every candidate predicts the same empty
+    view, so g cannot tell them apart and the tie goes to the middle of the circle (candidate
+    18, straight ahead); scoring f's belief turns to candidate 11. The belief scores are g on
+    f's probabilities, brute force."""
+    n, d = 3, 8
+    f, g = FNet(d, M, 36, 16, 4), GNet(d, M, 16, 4, theta_input=theta_input)
+    with torch.no_grad():
+        for p in list(f.parameters()) + list(g.parameters()):
+            p.zero_()
+        bias = torch.full((36, M), -60.0)
+        bias[11, 0] = math.log(0.45 / 0.55)
+        f.mlp.layers[-1].bias.copy_(bias.reshape(-1))
+        g.s_in.weight[0, 0] = 1.0                      # unit 0 of layer 0 = S-hat[0]
+        for lin in g.mlp.layers[1:]:
+            lin.weight[0, 0] = 1.0
+    hist, hist_g = torch.randn(n, d), torch.randn(n, d)
+    assert search(f, g, hist, hist_g).tolist() == [18] * n
+    best, q = search(f, g, hist, hist_g, return_scores=True, score="belief")
+    assert best.tolist() == [11] * n
+    with torch.no_grad():
+        p = torch.sigmoid(f(hist))
+        if theta_input:
+            ang = candidate_angles(36).expand(n, 36)[..., None]
+            p = torch.cat([p, torch.cos(ang), torch.sin(ang)], -1)
+        brute = torch.sigmoid(g(hist_g[:, None].expand(-1, 36, -1), p))
+    assert torch.allclose(q, brute, atol=1e-6)
+    with pytest.raises(ValueError, match="score 'mean'"):
+        search(f, g, hist, hist_g, score="mean")

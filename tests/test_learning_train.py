@@ -176,3 +176,22 @@ def test_export_can_set_the_search_aim_of_the_copy(tmp_path):
     ref = ckpt.load(src)[2].state_dict()
     kept = {k: v for k, v in pol.state_dict().items() if ".critic." not in k}  # policy-only
     assert kept and all(torch.equal(v, ref[k]) for k, v in kept.items())  # same networks
+
+
+def test_eval_and_export_can_score_the_search_on_fs_belief(tmp_path):
+    """--vc-score belief (acting only) is applied, reported, refused when unknown, and an
+    exported copy keeps it with the networks unchanged; a checkpoint written before the field
+    existed reads as map (what it acted with)."""
+    src = train_tiny_vc(tmp_path)
+    common = ["--checkpoint", str(src), "--episodes", "16",
+              "--batch-size", "16", "--progress", "false"]
+    assert eval_main(common)["vc_score"] == "map"         # as trained
+    assert eval_main(common + ["--vc-score", "belief"])["vc_score"] == "belief"
+    with pytest.raises(SystemExit):
+        eval_main(common + ["--vc-score", "mean"])
+    dst = ckpt.export(src, tmp_path / "ship", vc_score="belief")
+    cfg, _, pol, blob = ckpt.load(dst)
+    assert cfg.vc_score == "belief" == pol.cfg.vc_score
+    assert blob["progress"]["vc_score_trained"] == "map"
+    d = {k: v for k, v in json.loads(ckpt.read(src)["config"]).items() if k != "vc_score"}
+    assert TrainConfig.from_dict(d).vc_score == "map"

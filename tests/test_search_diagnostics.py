@@ -47,3 +47,20 @@ def test_relabel_probe_collects_every_candidates_true_view():
     for i in range(env.n_agents):                            # an agent never sees itself
         assert per[:, :, i, :, i].sum() == 0
     assert 0.0 <= f_relabel_probe.agreement(pol.teams[0].f, x, y) <= 1.0
+
+
+@pytest.mark.parametrize("theta_input", [True, False])
+def test_soft_view_is_the_search_when_f_is_certain(theta_input):
+    """soft_view feeds g f's probabilities; where f is sure of every bit (probabilities 0 / 1)
+    they are the binarised views, so it must choose exactly what the shipped search chooses."""
+    torch.manual_seed(0)
+    cfg = TrainConfig(mlp_hidden=32, fg_hidden=32, conv_filters=8, max_steps=4,
+                      g_theta_input=theta_input, g_cone_deg=30 if theta_input else None)
+    pol = Policy(cfg, EnvSpec.from_env(make_env(env_config(cfg, 2, 0)))).eval()
+    last = pol.teams[0].f.mlp.layers[-1]
+    with torch.no_grad():        # a constant, saturated f: some bits surely 1, the rest 0
+        last.weight.zero_()
+        last.bias.copy_(torch.where(torch.rand(last.bias.shape) < 0.4, 60.0, -60.0))
+    got = {m: search_diagnostics.run(pol, cfg, m, episodes=6, seed=1)
+           for m in ("search", "soft_view")}
+    assert got["soft_view"] == got["search"]

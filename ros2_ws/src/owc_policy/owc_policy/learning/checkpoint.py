@@ -21,7 +21,7 @@ import torch
 
 from owc_common.safe_torch import TorchFileError, load_data
 
-from .config import ARCH_FIELDS, TrainConfig, VC_AIMS
+from .config import ARCH_FIELDS, TrainConfig, VC_AIMS, VC_SCORES
 from .features import EnvSpec
 from .policy import Policy
 
@@ -138,19 +138,21 @@ def config_fields() -> Tuple[str, ...]:
 
 
 def export(src: Union[str, Path], dst: Union[str, Path], note: Optional[dict] = None,
-           vc_aim: Optional[str] = None) -> Path:
+           vc_aim: Optional[str] = None, vc_score: Optional[str] = None) -> Path:
     """Policy-only copy of a training checkpoint (what the ROS graph and the demo load).
-    ``vc_aim`` sets where the copy's vc search turns (TrainConfig.vc_aim, acting only; the
-    networks are unchanged), noted in its progress as ``vc_aim_trained``.
+    ``vc_aim`` / ``vc_score`` set where the copy's vc search turns and what its g scores
+    (TrainConfig.vc_aim / vc_score, acting only; the networks are unchanged), noted in its
+    progress as ``vc_aim_trained`` / ``vc_score_trained``.
     """
     cfg, spec, policy, blob = load(src)
     progress = {k: v for k, v in blob.get("progress", {}).items()
                 if isinstance(v, (int, float, str))}
     progress.update(note or {})
-    if vc_aim is not None and vc_aim != cfg.vc_aim:
-        progress["vc_aim_trained"] = cfg.vc_aim
-        TrainConfig.from_dict({**asdict(cfg), "vc_aim": vc_aim})  # refuses a bad value
-        cfg.vc_aim = vc_aim                                       # policy.cfg is cfg
+    for name, value in (("vc_aim", vc_aim), ("vc_score", vc_score)):
+        if value is not None and value != getattr(cfg, name):
+            progress[f"{name}_trained"] = getattr(cfg, name)
+            TrainConfig.from_dict({**asdict(cfg), name: value})  # refuses a bad value
+            setattr(cfg, name, value)                            # policy.cfg is cfg
     return save(dst, cfg, spec, policy, progress=progress, policy_only=True)
 
 
@@ -164,6 +166,9 @@ def main(argv=None) -> None:
     p.add_argument("--vc-aim", default=None, choices=VC_AIMS,
                    help="export: set where the copy's vc search turns (view | entity; "
                         "acting only)")
+    p.add_argument("--vc-score", default=None, choices=VC_SCORES,
+                   help="export: set what the copy's g scores per candidate (map | belief; "
+                        "acting only)")
     a = p.parse_args(argv)
     from .cli import user_errors  # cli is the CLI layer: imported here, not at the top
     with user_errors(p.prog, CheckpointError):
@@ -174,7 +179,7 @@ def _run(p, a) -> None:
     if a.cmd == "export":
         if not a.dst:
             p.error("export needs DST")
-        print(export(a.src, a.dst, vc_aim=a.vc_aim))
+        print(export(a.src, a.dst, vc_aim=a.vc_aim, vc_score=a.vc_score))
     else:
         blob = read(a.src)
         print(json.dumps({"format_version": blob["format_version"],

@@ -26,6 +26,7 @@ METHODS = ("vc", "base")
 CRITIC_INPUTS = ("state", "features")
 G_LABELS = ("difference", "team", "matching")
 VC_AIMS = ("view", "entity")  # where the search turns (vc.search)
+VC_SCORES = ("map", "belief")  # what g scores per candidate (vc.search)
 
 
 @dataclass
@@ -249,6 +250,14 @@ class TrainConfig(World):
     best candidate); ``entity`` = the middle of the arc where f sees the entity of that view
     that g credits most (vc.entity_aim), i.e. facing it. Acting only: it changes no network
     and applies to any vc checkpoint (``evaluate --vc-aim``)."""
+    vc_score: str = "map"
+    """What g scores for each candidate (vc.search): ``map`` = f's prediction binarised at 0.5
+    (topological information is binary, Sec. III-B; g was trained on true binary views);
+    ``belief`` = f's probabilities themselves (ours): g's first layer is linear in S-hat, so
+    an entity f is unsure of counts in proportion to f's belief instead of all or nothing.
+    Acting only, any vc checkpoint (``evaluate --vc-score``). Measured on the 6 MADDPG + vc
+    runs of results/table1.md, 1K paired episodes each (results/search_diagnostics.md):
+    success +1.3 points (OWC) and +2.5 (Full) on average, median turn error 22 -> 17 deg."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
@@ -303,7 +312,8 @@ class TrainConfig(World):
     def __post_init__(self) -> None:
         for name, allowed in (("task", TASKS), ("algo", ALGOS), ("comm", COMMS),
                               ("method", METHODS), ("critic_input", CRITIC_INPUTS),
-                              ("g_label", G_LABELS), ("vc_aim", VC_AIMS)):
+                              ("g_label", G_LABELS), ("vc_aim", VC_AIMS),
+                              ("vc_score", VC_SCORES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"--{name.replace('_', '-')}={getattr(self, name)!r}: allowed "
                                  f"{', '.join(allowed)}")
@@ -356,7 +366,8 @@ class TrainConfig(World):
 # Fields added after checkpoints were written without them, with the value those were
 # trained with (network shapes depend on g_scan_bearings; a resumed run's labels on
 # g_cone_deg).
-ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": False}
+ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": False,
+               "vc_score": "map"}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them.

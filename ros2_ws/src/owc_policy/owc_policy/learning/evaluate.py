@@ -30,7 +30,7 @@ from tqdm import tqdm
 from owc_common.stats import mean_ci95
 
 from .checkpoint import CheckpointError, load
-from .config import COMMS, TrainConfig, VC_AIMS
+from .config import COMMS, TrainConfig, VC_AIMS, VC_SCORES
 from .policy import Policy
 
 
@@ -93,7 +93,7 @@ def evaluate(policy: Policy, cfg: TrainConfig, episodes: int = 10_000, batch_siz
     mean, ci = mean_ci95(s.double().tolist())
     return {"task": cfg.task, "algo": cfg.algo, "comm": comm or cfg.comm,
             "method": cfg.method, "adv_method": cfg.adv_method or cfg.method,
-            "vc_aim": cfg.vc_aim,
+            "vc_aim": cfg.vc_aim, "vc_score": cfg.vc_score,
             "episodes": int(len(s)), "success_rate": 100 * mean, "ci95": 100 * ci,
             "mean_reward": float(torch.cat(rew).mean()),
             "arrival_10": 100 * float(torch.cat(arr10).mean()),
@@ -123,6 +123,8 @@ class EvalArgs:
     """Override the checkpoint's comm mode (full | owc | none)."""
     vc_aim: Optional[str] = None
     """Override where the vc search turns (view | entity; TrainConfig.vc_aim): acting only."""
+    vc_score: Optional[str] = None
+    """Override what g scores per candidate (map | belief; TrainConfig.vc_score): acting only."""
     progress: bool = True
     """tqdm progress bar."""
     out: Optional[str] = None
@@ -140,6 +142,9 @@ class EvalArgs:
             raise ValueError(f"--comm={self.comm!r}: must be one of {', '.join(COMMS)}")
         if self.vc_aim is not None and self.vc_aim not in VC_AIMS:
             raise ValueError(f"--vc-aim={self.vc_aim!r}: must be one of {', '.join(VC_AIMS)}")
+        if self.vc_score is not None and self.vc_score not in VC_SCORES:
+            raise ValueError(f"--vc-score={self.vc_score!r}: must be one of "
+                             f"{', '.join(VC_SCORES)}")
 
 
 def check_writable(path: str) -> None:
@@ -160,6 +165,8 @@ def main(argv=None) -> dict:
         cfg, _, policy, _ = load(args.checkpoint)
         if args.vc_aim is not None:  # policy.cfg is cfg: the policy reads it at every act
             cfg.vc_aim = args.vc_aim
+        if args.vc_score is not None:
+            cfg.vc_score = args.vc_score
         if args.out:  # refuse an unwritable --out before the (long) evaluation, not after;
             check_writable(args.out)  # nothing is created: a file here means "done" to a grid
         res = evaluate(policy, cfg, args.episodes, args.batch_size, args.seed, args.comm,

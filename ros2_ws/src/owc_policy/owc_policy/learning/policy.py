@@ -333,7 +333,7 @@ class Policy(nn.Module):
                                               obs.scans[:, sel])
                 hist = hist.reshape(b * len(sel), -1)
                 k_best = search(team.f, team.g, hist, hist_g.reshape(b * len(sel), -1),
-                                aim=self.cfg.vc_aim)
+                                aim=self.cfg.vc_aim, score=self.cfg.vc_score)
                 k_best = k_best.reshape(b, len(sel))
                 bins_greedy[:, sel] = k_best
                 if not deterministic and vc_random_prob > 0:

@@ -22,7 +22,7 @@ from typing import Optional
 import torch
 import torch.nn.functional as F
 
-from .config import VC_AIMS
+from .config import VC_AIMS, VC_SCORES
 from .networks import FNet, GNet
 
 TIE_EPS = 1e-6
@@ -77,12 +77,16 @@ def g_loss(g: GNet, hist_g: torch.Tensor, s_next: torch.Tensor, y: torch.Tensor,
 
 @torch.no_grad()
 def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_scores=False,
-           aim: str = "view"):
+           aim: str = "view", score: str = "map"):
     """Algorithm 2 for N agents: hist / hist_g [N, D] -> best candidate index [N] (long).
     With return_scores also the per-candidate g probabilities [N, N_D]. ``aim``: "view" = the
     middle of the best view's arc (``arc_centre``); "entity" = the middle of the arc where f
-    sees the entity of that view which g credits most (``entity_aim``).
+    sees the entity of that view which g credits most (``entity_aim``). ``score``: "map" = g
+    scores f's views binarised at 0.5; "belief" = g scores f's probabilities
+    (TrainConfig.vc_score).
     """
+    if score not in VC_SCORES:
+        raise ValueError(f"search: score {score!r}: allowed {', '.join(VC_SCORES)}")
     n = hist.shape[0]
     p = torch.sigmoid(f(hist))                                         # [N, K, M]
     k, m = p.shape[1], p.shape[2]
@@ -91,14 +95,20 @@ def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_sc
         idx = torch.zeros(0, dtype=torch.long, device=hist.device)
         return (idx, p.new_zeros(0, k)) if return_scores else idx
     first = g.first_hist(hist_g)                                       # [N, H]
-    if g.theta_input:  # every (agent, candidate) is its own pair: no views to share scores
-        if aim != "view":
+    if g.theta_input or score == "belief":  # every (agent, candidate) scored on its own
+        if g.theta_input and aim != "view":
             raise ValueError(f"search: aim {aim!r} needs a g without theta input (this g "
                              "scores each candidate angle itself: aim 'view')")
+        s_hat = p if score == "belief" else bits.float()                # [N, K, M]
         ang = candidate_angles(k, hist.device).expand(n, k)
         q = torch.sigmoid(g.from_first(first[:, None].expand(n, k, first.shape[-1]),
-                                       with_theta(g, bits.float(), ang)))  # [N, K]
-        return (arc_centre(q), q) if return_scores else arc_centre(q)
+                                       with_theta(g, s_hat, ang)))     # [N, K]
+        best = arc_centre(q)
+        if aim == "entity":
+            best = entity_aim(g, first, p, best)
+        elif aim != "view":
+            raise ValueError(f"search: aim {aim!r}: allowed {', '.join(VC_AIMS)}")
+        return (best, q) if return_scores else best
     weights = (2 ** torch.arange(m, device=hist.device, dtype=torch.long))
     code = (bits.long() * weights).sum(-1)                             # [N, K]
     key = torch.arange(n, device=hist.device)[:, None] * (2 ** m) + code
