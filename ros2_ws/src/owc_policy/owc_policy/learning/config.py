@@ -255,9 +255,11 @@ class TrainConfig(World):
     (topological information is binary, Sec. III-B; g was trained on true binary views);
     ``belief`` = f's probabilities themselves (ours): g's first layer is linear in S-hat, so
     an entity f is unsure of counts in proportion to f's belief instead of all or nothing.
-    Acting only, any vc checkpoint (``evaluate --vc-score``). Measured on the 6 MADDPG + vc
-    runs of results/table1.md, 1K paired episodes each (results/search_diagnostics.md):
-    success +1.3 points (OWC) and +2.5 (Full) on average, median turn error 22 -> 17 deg."""
+    Acting only, any vc checkpoint (``evaluate --vc-score``); the shipped owc_vc / full_vc use
+    it. Measured on the final checkpoints of results/table1.md, 10K episodes each: MADDPG OWC
+    85.1 -> 87.0 and Full 85.8 -> 89.1 % (3 seeds), none 66.9 -> 65.8, DDPG / R-MADDPG /
+    MARL-TRANS OWC +3.8 / +3.3 / +6.9 points; median turn error 22 -> 17 deg
+    (results/search_diagnostics.md). Training keeps ``map``: belief in the rollouts not tried."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
