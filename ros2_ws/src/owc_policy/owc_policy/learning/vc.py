@@ -89,7 +89,7 @@ def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_sc
         raise ValueError(f"search: score {score!r}: allowed {', '.join(VC_SCORES)}")
     n = hist.shape[0]
     p = torch.sigmoid(f(hist))                                         # [N, K, M]
-    k, m = p.shape[1], p.shape[2]
+    k = p.shape[1]
     bits = p > 0.5
     if n == 0:
         idx = torch.zeros(0, dtype=torch.long, device=hist.device)
@@ -103,26 +103,29 @@ def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_sc
         ang = candidate_angles(k, hist.device).expand(n, k)
         q = torch.sigmoid(g.from_first(first[:, None].expand(n, k, first.shape[-1]),
                                        with_theta(g, s_hat, ang)))     # [N, K]
-        best = arc_centre(q)
-        if aim == "entity":
-            best = entity_aim(g, first, p, best)
-        elif aim != "view":
-            raise ValueError(f"search: aim {aim!r}: allowed {', '.join(VC_AIMS)}")
-        return (best, q) if return_scores else best
-    weights = (2 ** torch.arange(m, device=hist.device, dtype=torch.long))
-    code = (bits.long() * weights).sum(-1)                             # [N, K]
-    key = torch.arange(n, device=hist.device)[:, None] * (2 ** m) + code
-    uniq, inv = torch.unique(key.reshape(-1), return_inverse=True)
-    rows = torch.div(uniq, 2 ** m, rounding_mode="floor")
-    pat = ((torch.remainder(uniq, 2 ** m)[:, None] // weights) % 2).float()  # [U, M]
-    q_u = torch.sigmoid(g.from_first(first[rows], pat))                # [U]
-    q = q_u[inv].reshape(n, k)
+    else:  # binary views: g scores each distinct (agent, view) once
+        q = _distinct_view_scores(g, first, bits)
     best = arc_centre(q)
     if aim == "entity":
         best = entity_aim(g, first, p, best)
     elif aim != "view":
         raise ValueError(f"search: aim {aim!r}: allowed {', '.join(VC_AIMS)}")
     return (best, q) if return_scores else best
+
+
+def _distinct_view_scores(g: GNet, first: torch.Tensor, bits: torch.Tensor) -> torch.Tensor:
+    """g probabilities [N, K] of binary views bits [N, K, M], g run once per distinct
+    (agent, view) pair and shared by the candidates that predict it. first [N, H].
+    """
+    n, k, m = bits.shape
+    weights = (2 ** torch.arange(m, device=bits.device, dtype=torch.long))
+    code = (bits.long() * weights).sum(-1)                             # [N, K]
+    key = torch.arange(n, device=bits.device)[:, None] * (2 ** m) + code
+    uniq, inv = torch.unique(key.reshape(-1), return_inverse=True)
+    rows = torch.div(uniq, 2 ** m, rounding_mode="floor")
+    pat = ((torch.remainder(uniq, 2 ** m)[:, None] // weights) % 2).float()  # [U, M]
+    q_u = torch.sigmoid(g.from_first(first[rows], pat))                # [U]
+    return q_u[inv].reshape(n, k)
 
 
 def entity_aim(g: GNet, first: torch.Tensor, p: torch.Tensor, best: torch.Tensor):
