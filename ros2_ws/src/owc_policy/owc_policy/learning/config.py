@@ -260,6 +260,15 @@ class TrainConfig(World):
     85.1 -> 87.0 and Full 85.8 -> 89.1 % (3 seeds), none 66.9 -> 65.8, DDPG / R-MADDPG /
     MARL-TRANS OWC +3.8 / +3.3 / +6.9 points; median turn error 22 -> 17 deg
     (results/search_diagnostics.md). Training keeps ``map``: belief in the rollouts not tried."""
+    vc_memory: int = 1
+    """Ours, beyond the paper: f and g read the vc inputs (eq. 2 and 4: positions, directions,
+    topology and own-scan bearings of the last T steps) of this many decision steps spaced T
+    apart, newest first: steps t, t-T, t-2T, ..., so ``vc_memory`` x T frames in all, with a
+    validity flag per older slot (0 and the slot zeroed before the episode's start;
+    features.with_memory). 1 = the paper's T-step history. Why: on the true next views g
+    chose well (93.5 % OWC, search_diagnostics.md) where f's predictions gave 85.7 %: f does
+    not know where entities are that left every FOV more than T steps ago, and landmarks do
+    not move. The actor keeps its T frames. Changes f / g's input size (ARCH_FIELDS)."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
@@ -320,7 +329,7 @@ class TrainConfig(World):
                 raise ValueError(f"--{name.replace('_', '-')}={getattr(self, name)!r}: allowed "
                                  f"{', '.join(allowed)}")
         for name in ("steps", "num_envs", "batch_size", "update_every", "policy_delay",
-                     "buffer_size", "n_step"):
+                     "buffer_size", "n_step", "vc_memory"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be an integer >= 1")
@@ -333,6 +342,9 @@ class TrainConfig(World):
         if self.g_theta_input and self.vc_aim != "view":
             raise ValueError(f"--vc-aim={self.vc_aim!r}: a g with theta input (--g-theta-input) "
                              "scores every candidate itself; use --vc-aim view")
+        if self.vc_memory > 1 and self.f_theta_input:
+            raise ValueError(f"--vc-memory={self.vc_memory}: f_theta_input turns the newest "
+                             "scan bearings per candidate and reads no memory; use one of them")
         if self.g_cone_deg is not None and not (isinstance(self.g_cone_deg, (int, float))
                                                 and 0 < self.g_cone_deg < 90):
             raise ValueError(f"--g-cone-deg={self.g_cone_deg!r}: must be in (0, 90) deg, or "
@@ -369,7 +381,7 @@ class TrainConfig(World):
 # trained with (network shapes depend on g_scan_bearings; a resumed run's labels on
 # g_cone_deg).
 ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": False,
-               "vc_score": "map"}
+               "vc_score": "map", "vc_memory": 1}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them.
@@ -379,4 +391,4 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
                "g_scan_bearings", "g_theta_input",
                "critic_input", "f_theta_input", "history_mask", "world_frame_actions",
-               "critic_geometry")
+               "critic_geometry", "vc_memory")

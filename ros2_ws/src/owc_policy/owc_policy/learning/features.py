@@ -156,3 +156,20 @@ def scan_bearings(scans: torch.Tensor, palette: torch.Tensor, fov: float,
     if with_width:
         cols.append(n / scans.shape[-2])
     return torch.stack(cols, -1).reshape(b, a, -1)
+
+
+def with_memory(current: torch.Tensor, past: Sequence[torch.Tensor],
+                valid: torch.Tensor) -> torch.Tensor:
+    """f / g input with memory (TrainConfig.vc_memory): current [B, A', D] and the K-1 older
+    inputs past[j] [B, A', D] (steps t - (j+1) T), valid [B, K-1] (1 where that step is in
+    the episode) -> [B, A', K*D + K-1]: the inputs newest first, each older one zeroed where
+    it is not valid, then the K-1 validity flags (so a zero slot is not read as a view of
+    nothing).
+    """
+    if len(past) != valid.shape[-1]:
+        raise ValueError(f"with_memory: {len(past)} older inputs but {valid.shape[-1]} "
+                         "validity columns")
+    v = valid.to(current.dtype)
+    slots = [current] + [p * v[:, j, None, None] for j, p in enumerate(past)]
+    flags = v[:, None, :].expand(*current.shape[:2], v.shape[-1])
+    return torch.cat(slots + [flags], -1)

@@ -35,7 +35,7 @@ from owc_sim.core.env import state_positions
 from owc_sim.core.scenarios import SimpleSpread
 
 from .config import TrainConfig
-from .features import EnvSpec, obs_vectors
+from .features import EnvSpec, obs_vectors, with_memory
 from .policy import Policy, TeamModel, critic_action, history_valid, squash
 from .replay import ReplayBuffer
 from .vc import f_loss, g_loss
@@ -152,6 +152,8 @@ class FGTrainer:
             sel = team.agents
             hist, hist_g = self.policy.vc_inputs(state[:, sel], comm[:, sel], sel,
                                                  o.scans[:, sel])
+            if self.cfg.vc_memory > 1:
+                hist, hist_g = self.memory_inputs(buf, row, env, sel, hist, hist_g)
             hist_g = hist_g.reshape(-1, hist_g.shape[-1])
             hist = hist.reshape(hist_g.shape[0], -1)
             s_next = o2.self_topology[:, sel].reshape(-1, self.spec.n_entities)
@@ -167,6 +169,23 @@ class FGTrainer:
             opt.step()
             out[f"f_loss{ti}"], out[f"g_loss{ti}"] = lf.item(), lg.item()
         return out
+
+    def memory_inputs(self, buf: ReplayBuffer, row, env, sel, hist, hist_g):
+        """hist, hist_g [N, A', D] of the sampled rows -> with the TrainConfig.vc_memory older
+        slots from the rows T, 2T, .. steps earlier of the same episode (Policy.remember).
+        """
+        t = self.spec.history
+        old_f, old_g, valid = [], [], []
+        for j in range(1, self.cfg.vc_memory):
+            prow, ok = buf.back(row, env, j * t)
+            po = buf.obs(prow, env)
+            _, pst, pcm = obs_vectors(po, None, self.spec.n_agents)
+            pf, pg = self.policy.vc_inputs(pst[:, sel], pcm[:, sel], sel, po.scans[:, sel])
+            old_f.append(pf)
+            old_g.append(pg)
+            valid.append(ok.to(hist.device))
+        v = torch.stack(valid, -1)
+        return with_memory(hist, old_f, v), with_memory(hist_g, old_g, v)
 
     def label_threshold(self) -> float:
         """What g's label compares the gain with: eq. 5's delta_r, or with the matching label

@@ -22,7 +22,7 @@ import torch
 from torch import nn
 
 from .config import TrainConfig
-from .features import EnvSpec, g_history, obs_vectors, scan_bearings
+from .features import EnvSpec, g_history, obs_vectors, scan_bearings, with_memory
 from .networks import AttentionComm, ConvEncoder, Critic, FNet, FNetTheta, GNet, MLP
 from .vc import candidate_angles, search
 
@@ -78,6 +78,7 @@ class TeamModel(nn.Module):
         if method == "vc":
             hist = spec.state_dim + spec.comm_dim
             extra_f = spec.bearing_dim if cfg.f_scan_bearings else 0
+            k = cfg.vc_memory  # features.with_memory: K inputs and K - 1 validity flags
             if cfg.f_theta_input:
                 if not cfg.f_scan_bearings:
                     raise ValueError("f_theta_input needs f_scan_bearings (it turns them)")
@@ -85,10 +86,11 @@ class TeamModel(nn.Module):
                                    candidate_angles(cfg.n_directions), cfg.fg_hidden,
                                    cfg.fg_layers)
             else:
-                self.f = FNet(hist + extra_f, m, cfg.n_directions, cfg.fg_hidden,
-                              cfg.fg_layers)
+                self.f = FNet(k * (hist + extra_f) + k - 1, m, cfg.n_directions,
+                              cfg.fg_hidden, cfg.fg_layers)
             extra_g = spec.g_bearing_dim if cfg.g_scan_bearings else 0
-            self.g = GNet(hist + extra_g, m, cfg.fg_hidden, cfg.fg_layers, cfg.g_theta_input)
+            self.g = GNet(k * (hist + extra_g) + k - 1, m, cfg.fg_hidden, cfg.fg_layers,
+                          cfg.g_theta_input)
 
     # -- feature pipeline --------------------------------------------------------------
     def features(self, scan_in, state, comm, rnn=None):
@@ -215,6 +217,8 @@ class Policy(nn.Module):
         self.register_buffer("palette", torch.tensor(pal, dtype=torch.float32))
         self.fov = math.radians(cfg.fov_deg)
         self.rnn: Dict[int, Tuple[torch.Tensor, torch.Tensor]] = {}
+        # vc_memory: per (team, agents) the f / g inputs of the last (K-1) T steps, newest last
+        self.vc_past: Dict[tuple, List[Tuple[torch.Tensor, torch.Tensor]]] = {}
         self.steps: Optional[torch.Tensor] = None  # [B] act calls since each env's reset
         self.noise_std = 0.0
 
@@ -229,13 +233,24 @@ class Policy(nn.Module):
         """
         if env_mask is None:
             self.rnn = {}
+            self.vc_past = {}
             self.steps = None
             return
+        # (vc_past needs no clearing: a reset env's step count marks its older slots invalid)
         if self.steps is not None:
             self.steps = torch.where(env_mask, torch.zeros_like(self.steps), self.steps)
         for k, (h, c) in self.rnn.items():
             keep = (~env_mask).float().view(-1, *([1] * (h.dim() - 1)))
             self.rnn[k] = (h * keep, c * keep)
+
+    def episode_state(self) -> tuple:
+        """What ``act`` carries between the steps of an episode (LSTM state, step counts,
+        vc_memory inputs), to put back with ``set_episode_state`` after an interleaved run.
+        """
+        return self.rnn, self.steps, self.vc_past
+
+    def set_episode_state(self, kept: tuple) -> None:
+        self.rnn, self.steps, self.vc_past = kept
 
     def check_obs(self, obs, agents: Sequence[int]) -> None:
         """Raise ValueError naming the field when obs does not fit this policy's env spec."""
@@ -271,6 +286,31 @@ class Policy(nn.Module):
         if self.cfg.g_scan_bearings:
             hist_g = torch.cat([hist_g, bear], -1)
         return hist, hist_g
+
+    def remember(self, key: tuple, hist: torch.Tensor, hist_g: torch.Tensor,
+                 steps: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """f / g inputs with the TrainConfig.vc_memory older slots (steps t - T, t - 2T, ..);
+        hist, hist_g [B, A', D] of this step, steps [B] since each env's reset. Keeps this
+        step's inputs for the next calls. The trainer builds the same from the replay.
+        """
+        t, k = self.spec.history, self.cfg.vc_memory
+        past = self.vc_past.get(key, [])
+        if past and past[-1][0].shape != hist.shape:  # another batch size: start over
+            past = []
+        valid = torch.stack([steps >= j * t for j in range(1, k)], -1)  # [B, K-1]
+        old_f, old_g = [], []
+        for j in range(1, k):
+            if len(past) >= j * t:
+                pf, pg = past[-j * t]
+            elif bool(valid[:, j - 1].any()):  # the trainer would read a real row here
+                raise RuntimeError("vc_memory: step counts run ahead of the kept inputs; call "
+                                   "Policy.reset() at every episode start")
+            else:
+                pf, pg = hist * 0, hist_g * 0
+            old_f.append(pf)
+            old_g.append(pg)
+        self.vc_past[key] = (past + [(hist, hist_g)])[-(k - 1) * t:]
+        return with_memory(hist, old_f, valid), with_memory(hist_g, old_g, valid)
 
     def team_of(self, agent: int) -> int:
         return 1 if self.spec.is_adversary[agent] else 0
@@ -331,6 +371,8 @@ class Policy(nn.Module):
             if team.method == "vc":
                 hist, hist_g = self.vc_inputs(state[:, sel], comm[:, sel], ag_idx,
                                               obs.scans[:, sel])
+                if self.cfg.vc_memory > 1:
+                    hist, hist_g = self.remember((ti, tuple(ag_idx)), hist, hist_g, steps)
                 hist = hist.reshape(b * len(sel), -1)
                 k_best = search(team.f, team.g, hist, hist_g.reshape(b * len(sel), -1),
                                 aim=self.cfg.vc_aim, score=self.cfg.vc_score)

@@ -101,6 +101,15 @@ class ReplayBuffer:
             disc *= gamma
         return g, k, (row + k) % self.rows
 
+    def back(self, row: torch.Tensor, env: torch.Tensor, k: int):
+        """(the rows k steps earlier [n], valid [n] bool): valid where that row is in the same
+        episode (the stored step count since the reset is >= k) and not yet overwritten.
+        """
+        steps = self.data["steps"][row, env]
+        oldest = (self.ptr - self.size) % self.rows
+        inside = (row - oldest) % self.rows >= k
+        return (row - k) % self.rows, (steps >= k) & inside
+
     def get(self, name: str, row: torch.Tensor, env: torch.Tensor) -> torch.Tensor:
         v = self.data[name][row, env].to(self.device, non_blocking=True)
         if name == "scans":

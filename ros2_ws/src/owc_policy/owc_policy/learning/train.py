@@ -166,10 +166,10 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
                    "noise": round(policy.noise_std, 4)}
             if cfg.eval_every and env_steps >= next_eval:
                 next_eval += cfg.eval_every
-                rnn, steps = policy.rnn, policy.steps  # evaluate resets them; training
-                ev = evaluate(policy, cfg, cfg.eval_episodes,  # may be mid-episode
+                kept = policy.episode_state()  # evaluate resets it; training may be
+                ev = evaluate(policy, cfg, cfg.eval_episodes,  # mid-episode
                               batch_size=cfg.eval_episodes, seed=20_000 + cfg.seed)
-                policy.rnn, policy.steps = rnn, steps
+                policy.set_episode_state(kept)
                 row["eval_success"] = round(ev["success_rate"], 3)
                 row["eval_success_r02"] = round(ev.get("success_r02", float("nan")), 3)
             for c in cols[len(FIXED_COLS):]:
