@@ -128,6 +128,29 @@ def test_memory_is_kept_across_an_evaluation_mid_episode(tmp_path):
     assert pol.teams[0].f.mlp.layers[0].in_features == 2 * one + 1
 
 
+def test_one_policy_per_robot_keeps_the_memory_of_the_batched_one():
+    """The policy node's path: each robot has its own Policy acting on its own rows
+    (agents=[k]); over 12 steps (both older slots filled) it turns and moves exactly as
+    the batched policy does."""
+    import copy
+    from dataclasses import fields
+    cfg = TrainConfig(**TINY, vc_memory=3)
+    env = make_env(env_config(cfg, 2, 5))
+    env.parallel = False
+    pol = Policy(cfg, EnvSpec.from_env(env))
+    robots = [copy.deepcopy(pol) for _ in range(3)]
+    obs = env.reset()
+    for p in [pol] + robots:
+        p.reset()
+    for _ in range(12):
+        full = pol.act(obs)
+        for k, rp in enumerate(robots):
+            mine = type(obs)(**{f.name: getattr(obs, f.name)[:, k:k + 1] for f in fields(obs)})
+            assert torch.allclose(rp.act(mine, agents=[k])[:, 0], full[:, k], atol=1e-5)
+        obs = env.step(full)[0]
+    assert len(pol.vc_past[(0, (0, 1, 2))]) == 2 * pol.spec.history
+
+
 def test_policy_refuses_memory_it_was_not_given():
     cfg = TrainConfig(**TINY, vc_memory=2)
     env = make_env(env_config(cfg, 2, 0))
