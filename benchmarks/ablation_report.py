@@ -6,7 +6,9 @@ differ in one choice at a time, side by side at equal env steps.
 
 Each RUN_DIR is a runs/<name> directory of owc_policy.learning.train (its metrics.csv holds
 500-episode evaluations, ``eval_success``, every ``eval_every`` env steps). ``--flags`` records
-the train flags that made each run, so the table says how to reproduce it.
+the train flags that made each run, so the table says how to reproduce it. Where a RUN_DIR
+holds the final checkpoint's evaluation (eval.json, and eval_belief.json of ``evaluate
+--vc-score belief``, as paper_grid.py writes them), the table adds it.
 """
 from __future__ import annotations
 
@@ -20,6 +22,14 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 from grid_report import curve  # noqa: E402
 from machine import machine_info, machine_line  # noqa: E402
+
+
+def final_eval(path: Path) -> str:
+    """'86.1 +- 0.5 (10000 ep.)' of an evaluate --out file, '' where there is none."""
+    if not path.exists():
+        return ""
+    r = json.loads(path.read_text())
+    return f"{r['success_rate']:.1f} +- {r['ci95']:.1f} ({r['episodes']} ep.)"
 
 
 def main() -> None:
@@ -37,12 +47,18 @@ def main() -> None:
              "Success (landmarks covered within 0.1 m at step 20, %) of 500-episode evaluations "
              "during training (+- about 3 points), at equal env steps. Made by `"
              + shlex.join(["python", "benchmarks/ablation_report.py"] + sys.argv[1:]) + "`.", "",
-             "| run | train flags | " + " | ".join(f"{s / 1e3:.0f}K" for s in steps) + " |",
-             "|---|---|" + "---|" * len(steps)]
-    for label, _ in runs:
+             "| run | train flags | " + " | ".join(f"{s / 1e3:.0f}K" for s in steps)
+             + " | final, map | final, belief |",
+             "|---|---|" + "---|" * (len(steps) + 2)]
+    for label, d in runs:
         got = dict(curves[label])
         lines.append(f"| {label} | `{flags.get(label, '')}` | "
-                     + " | ".join(f"{got[s]:.1f}" if s in got else "" for s in steps) + " |")
+                     + " | ".join(f"{got[s]:.1f}" if s in got else "" for s in steps)
+                     + f" | {final_eval(Path(d) / 'eval.json')}"
+                     + f" | {final_eval(Path(d) / 'eval_belief.json')} |")
+    lines += ["", "'final': the final checkpoint's evaluation where the run directory has one "
+              "(eval.json: the search as trained; eval_belief.json: `evaluate --vc-score "
+              "belief`), success % +- 95 % interval over its episodes."]
     out = Path(args.out)
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     import matplotlib

@@ -102,3 +102,26 @@ def test_belief_evals_score_only_finished_vc_cells_once(tmp_path):
     paper_grid.belief_evals(tmp_path, ["vc"], episodes=8)  # done: not evaluated again
     assert (tmp_path / "vc" / "eval_belief.json").stat().st_mtime_ns == stamp
     assert "eval_belief.json" in paper_grid.ARCHIVED
+
+
+def test_ablation_report_adds_the_final_evaluations(tmp_path):
+    """benchmarks/ablation_report.py: curves at equal env steps, and where a run directory
+    holds them the final checkpoint's eval.json / eval_belief.json (empty cells where not)."""
+    import json
+    import subprocess
+    for name, finals in (("a", {"eval.json": 86.1, "eval_belief.json": 89.8}), ("b", {})):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "metrics.csv").write_text("env_steps,eval_success\n100000,40.0\n200000,60.5\n")
+        for f, v in finals.items():
+            (d / f).write_text(json.dumps({"success_rate": v, "ci95": 0.46, "episodes": 10000}))
+    out = tmp_path / "abl"
+    subprocess.run([sys.executable, str(REPO / "benchmarks" / "ablation_report.py"),
+                    f"with memory={tmp_path / 'a'}", f"without={tmp_path / 'b'}",
+                    "--flags", "with memory=--vc-memory 3", "--out", str(out)],
+                   check=True, capture_output=True)
+    md = out.with_suffix(".md").read_text().splitlines()
+    assert "| with memory | `--vc-memory 3` | 40.0 | 60.5 | 86.1 +- 0.5 (10000 ep.) | " \
+           "89.8 +- 0.5 (10000 ep.) |" in md
+    assert "| without | `` | 40.0 | 60.5 |  |  |" in md
+    assert out.with_suffix(".png").stat().st_size > 0

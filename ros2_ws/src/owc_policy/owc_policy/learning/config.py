@@ -268,7 +268,12 @@ class TrainConfig(World):
     features.with_memory). 1 = the paper's T-step history. Why: on the true next views g
     chose well (93.5 % OWC, search_diagnostics.md) where f's predictions gave 85.7 %: f does
     not know where entities are that left every FOV more than T steps ago, and landmarks do
-    not move. The actor keeps its T frames. Changes f / g's input size (ARCH_FIELDS)."""
+    not move. The actor keeps its T frames. Changes f / g's input size (ARCH_FIELDS).
+    Measured (MADDPG, OWC, seed 0, 800K env steps, 10K episodes; results/ablation_memory.md):
+    with 3 it reached 85 % at 500K (the 3 seeds without: 600-700K) and ended at 86.1 % with
+    the ``map`` search (86.0 without, same seed) but 89.8 % with ``vc_score belief`` (86.4
+    without; 87.0 over 3 seeds): what memory adds to f shows in its probabilities, and the
+    binarised view throws it away."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
