@@ -272,8 +272,9 @@ class TrainConfig(World):
     Measured (MADDPG, OWC, seed 0, 800K env steps, 10K episodes; results/ablation_memory.md):
     with 3 it reached 85 % at 500K (the 3 seeds without: 600-700K) and ended at 86.1 % with
     the ``map`` search (86.0 without, same seed) but 89.8 % with ``vc_score belief`` (86.4
-    without; 87.0 over 3 seeds): what memory adds to f shows in its probabilities, and the
-    binarised view throws it away."""
+    without; 87.0 over 3 seeds); Full: 88.0 map, 91.1 belief (87.1 / 88.9 without, same
+    seed). What memory adds to f shows in its probabilities; the binarised view throws it
+    away. The shipped owc_vc / full_vc use 3."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
