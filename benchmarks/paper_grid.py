@@ -43,6 +43,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 from grid_report import (ALGOS, COMMS, PAPER_N, SCALE_N, is_main, team_size,  # noqa: E402
                          write_outputs)
+TASKS = ["simple_spread", "predator_prey", "keep_away"]
 from grid_runners import GridProgress, import_ray, ray_init, run_local, run_ray  # noqa: E402
 from machine import machine_info, machine_line  # noqa: E402
 PY = sys.executable
@@ -79,6 +80,14 @@ def cells(only: str, scale_n: Tuple[int, ...] = SCALE_N) -> List[Dict]:
                 out.append(dict(task="simple_spread", algo="maddpg", comm=comm, method="vc",
                                 adv_method=None, n_agents=n))
     return out
+
+
+def selected(c: Dict, args: argparse.Namespace) -> bool:
+    """Whether a cell of ``cells`` passes the command line's filters (``--only main``,
+    ``--tasks``, ``--comms``, ``--methods``, ``--algos``)."""
+    return ((args.only != "main" or is_main(c)) and c["task"] in args.tasks
+            and c["comm"] in args.comms and c["method"] in args.methods
+            and c["algo"] in args.algos)
 
 
 def cell_steps(c: Dict, args) -> int:
@@ -208,6 +217,9 @@ def main() -> None:
                    help="only cells of these algorithms")
     p.add_argument("--n-agents", nargs="+", type=int, default=None,
                    help=f"team sizes of the scale cells (default {' '.join(map(str, SCALE_N))})")
+    p.add_argument("--tasks", nargs="+", choices=TASKS, default=TASKS,
+                   help="only cells of these tasks (e.g. the Fig. 6 adversarial ones without "
+                        "the simple_spread cells that --only fig6 shares with Table I)")
     p.add_argument("--comms", nargs="+", choices=COMMS, default=COMMS,
                    help="only cells of these comm modes")
     p.add_argument("--methods", nargs="+", choices=["vc", "base"], default=["vc", "base"],
@@ -255,9 +267,7 @@ def main() -> None:
             p.error(f"--n-agents {args.n_agents}: team sizes of the scale cells are >= 2 and "
                     "not 3 (N = 3 is the main grid's)")
     scale_n = tuple(args.n_agents or SCALE_N)
-    jobs = [(c, s) for s in args.seeds for c in cells(pick, scale_n)
-            if (args.only != "main" or is_main(c)) and c["comm"] in args.comms
-            and c["method"] in args.methods and c["algo"] in args.algos]
+    jobs = [(c, s) for s in args.seeds for c in cells(pick, scale_n) if selected(c, args)]
     jobs.sort(key=lambda j: (not is_main(j[0]), j[1]))  # the claims' cells first
     machine = machine_info(1)
     print(machine_line(1) + " (each cell: one training process, 1 torch and 1 numba thread)",

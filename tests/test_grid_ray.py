@@ -8,6 +8,7 @@ run here writes into a temporary runs directory, never runs/grid.
 """
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 import os
@@ -40,6 +41,19 @@ def test_plan_skips_cells_with_an_eval_json(tmp_path):
     (tmp_path / CELLS[0] / "checkpoint").mkdir(parents=True)  # half-trained: still to run
     todo, skipped = paper_grid.plan(jobs, tmp_path)
     assert skipped == 1 and [paper_grid.cell_name(c, s) for c, s in todo] == [CELLS[0]]
+
+
+def test_tasks_filter_picks_the_adversarial_fig6_cells_only():
+    args = argparse.Namespace(only="fig6", tasks=["predator_prey", "keep_away"],
+                              comms=["owc", "full"], methods=["vc", "base"], algos=["maddpg"])
+    names = sorted(paper_grid.cell_name(c, 0) for c in paper_grid.cells("fig6")
+                   if paper_grid.selected(c, args))
+    assert names == sorted(f"{t}_maddpg_{c}_{case}_s0" for t in ("predator_prey", "keep_away")
+                           for c in ("owc", "full") for case in ("vc", "base_advvc"))
+    args.tasks = ["simple_spread"]   # and the default keeps the simple_spread cells
+    assert {paper_grid.cell_name(c, 0) for c in paper_grid.cells("fig6")
+            if paper_grid.selected(c, args)} == {
+        f"simple_spread_maddpg_{c}_{m}_s0" for c in ("owc", "full") for m in ("vc", "base")}
 
 
 def test_archive_copies_what_the_report_reads(tmp_path):
