@@ -43,10 +43,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 from grid_report import (ALGOS, COMMS, PAPER_N, SCALE_N, is_main, team_size,  # noqa: E402
                          write_outputs)
-TASKS = ["simple_spread", "predator_prey", "keep_away"]
 from grid_runners import GridProgress, import_ray, ray_init, run_local, run_ray  # noqa: E402
 from machine import machine_info, machine_line  # noqa: E402
 PY = sys.executable
+TASKS = ["simple_spread", "predator_prey", "keep_away"]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1",
        "PYTHONPATH": os.pathsep.join([str(REPO / "ros2_ws" / "src" / p)
                                       for p in ("owc_common", "owc_sim", "owc_policy")]

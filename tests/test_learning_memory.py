@@ -103,7 +103,7 @@ def test_act_time_memory_is_what_the_trainer_rebuilds(monkeypatch):
         _, st, cm = obs_vectors(o, None, a)
         sel = pol.teams[0].agents
         h, hg = pol.vc_inputs(st[:, sel], cm[:, sel], sel, o.scans[:, sel])
-        h, hg = learner.fg.memory_inputs(buf, row, env, sel, h, hg)
+        h, hg = learner.fg.memory_inputs(learner.fg.memory_rows(buf, row, env), sel, h, hg)
         assert torch.allclose(h.reshape(b * a, -1), hist_act, atol=1e-5), r
         assert torch.allclose(hg.reshape(b * a, -1), hist_g_act, atol=1e-5), r
         steps = int(buf.data["steps"][r, 0])
@@ -112,6 +112,22 @@ def test_act_time_memory_is_what_the_trainer_rebuilds(monkeypatch):
         checked += 1
     assert checked == 31                       # 30 steps and the first episode's final row
     assert learner.fg.update(buf)["f_loss0"] > 0
+
+
+def test_two_vc_teams_read_the_older_rows_once_per_update(monkeypatch):
+    """predator_prey with vc on both teams: f / g of both train with memory, and the older
+    replay rows are read (ReplayBuffer.back) vc_memory - 1 times per update, not per team."""
+    cfg = TrainConfig(**TINY, task="predator_prey", vc_memory=3)
+    learner, _, pol = rollout(cfg, 12, monkeypatch)
+    assert [t.method for t in pol.teams] == ["vc", "vc"]
+    calls = []
+    real = ReplayBuffer.back
+    monkeypatch.setattr(ReplayBuffer, "back",
+                        lambda self, *a: calls.append(a[-1]) or real(self, *a))
+    out = learner.fg.update(learner.buffer)
+    t = pol.spec.history
+    assert calls == [t, 2 * t]
+    assert out["f_loss0"] > 0 and out["f_loss1"] > 0
 
 
 def test_memory_is_kept_across_an_evaluation_mid_episode(tmp_path):

@@ -26,7 +26,7 @@ import copy
 import functools
 import itertools
 import math
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 import torch
 from torch import nn
@@ -147,13 +147,15 @@ class FGTrainer:
         bins = buf.get("bins", row, env)
         r, pr = buf.get("reward", row, env), buf.get("prev_reward", row, env)
         gain, known = self.reward_gain(buf, row, env, nrow, r, pr)      # [N, A]: every team
+        # the older rows are read and decoded once per update, for every vc team
+        past = self.memory_rows(buf, row, env) if self.cfg.vc_memory > 1 else None
         for ti, opt in self.opts.items():
             team = self.policy.teams[ti]
             sel = team.agents
             hist, hist_g = self.policy.vc_inputs(state[:, sel], comm[:, sel], sel,
                                                  o.scans[:, sel])
-            if self.cfg.vc_memory > 1:
-                hist, hist_g = self.memory_inputs(buf, row, env, sel, hist, hist_g)
+            if past is not None:
+                hist, hist_g = self.memory_inputs(past, sel, hist, hist_g)
             hist_g = hist_g.reshape(-1, hist_g.shape[-1])
             hist = hist.reshape(hist_g.shape[0], -1)
             s_next = o2.self_topology[:, sel].reshape(-1, self.spec.n_entities)
@@ -170,17 +172,26 @@ class FGTrainer:
             out[f"f_loss{ti}"], out[f"g_loss{ti}"] = lf.item(), lg.item()
         return out
 
-    def memory_inputs(self, buf: ReplayBuffer, row, env, sel, hist, hist_g):
-        """hist, hist_g [N, A', D] of the sampled rows -> with the TrainConfig.vc_memory older
-        slots from the rows T, 2T, .. steps earlier of the same episode (Policy.remember).
+    def memory_rows(self, buf: ReplayBuffer, row, env) -> List[Tuple]:
+        """The TrainConfig.vc_memory - 1 older rows T, 2T, .. steps before the sampled ones,
+        decoded: [(state, comm, scans, valid [N] bool)], every agent (Policy.remember's
+        slots; ``valid`` is False where that row is before the episode or overwritten).
         """
-        t = self.spec.history
-        old_f, old_g, valid = [], [], []
+        t, out = self.spec.history, []
         for j in range(1, self.cfg.vc_memory):
             prow, ok = buf.back(row, env, j * t)
             po = buf.obs(prow, env)
             _, pst, pcm = obs_vectors(po, None, self.spec.n_agents)
-            pf, pg = self.policy.vc_inputs(pst[:, sel], pcm[:, sel], sel, po.scans[:, sel])
+            out.append((pst, pcm, po.scans, ok))
+        return out
+
+    def memory_inputs(self, past: List[Tuple], sel, hist, hist_g):
+        """hist, hist_g [N, A', D] of the sampled rows of team ``sel`` -> with the older slots
+        of ``past`` (memory_rows) appended by features.with_memory.
+        """
+        old_f, old_g, valid = [], [], []
+        for pst, pcm, pscans, ok in past:
+            pf, pg = self.policy.vc_inputs(pst[:, sel], pcm[:, sel], sel, pscans[:, sel])
             old_f.append(pf)
             old_g.append(pg)
             valid.append(ok.to(hist.device))
