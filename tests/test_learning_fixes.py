@@ -561,3 +561,47 @@ def test_cli_none_unsets_an_optional_field_and_refuses_other_words(capsys):
     with pytest.raises(SystemExit) as e:
         parse(TrainConfig, ["--g-cone-deg", "wide"])
     assert e.value.code == 2 and "--g-cone-deg" in capsys.readouterr().err
+
+
+def _pursuit_labels(facing: float, g_label: str = "pursuit"):
+    """predator_prey, every agent standing still (s = 0): predator 0 at the origin facing
+    ``facing`` rad, the prey 0.5 m along +x, the others and the obstacles far away. Returns
+    (gain [A], known [A], the labels y [A] of learner.fg with each team's threshold)."""
+    from owc_policy.learning.evaluate import env_config
+    cfg = TrainConfig(**{**SMALL, "num_envs": 1, "task": "predator_prey", "g_label": g_label})
+    env = make_env(env_config(cfg, 1, 3))
+    spec = EnvSpec.from_env(env)
+    pol = Policy(cfg, spec)
+    learner = OffPolicyLearner(cfg, spec, pol, torch.Generator().manual_seed(0))
+    agents = [[0.0, 0.0], [-0.8, 0.8], [-0.8, -0.8], [0.5, 0.0]]       # predators, prey
+    env.reset()
+    n_other = env.world.n_entities - env.n_agents
+    obs = env.reset_world_at(0, agent_pos=agents, agent_dir=[facing, 0.0, 0.0, 0.0],
+                             landmark_pos=[[0.9, 0.9 - 0.4 * k] for k in range(n_other)])
+    state = env.state()
+    _, fin = pol.act(obs, deterministic=True, return_info=True)
+    act = torch.tensor([[[facing, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]])
+    nobs, r, done, _ = env.step(act)
+    learner.record(obs, fin, r, torch.zeros_like(r), done, state)
+    learner.record(nobs, fin, torch.zeros_like(r), r, done, env.state(), final=True)
+    buf, row = learner.buffer, torch.zeros(1, dtype=torch.long)
+    gain, known = learner.fg.reward_gain(buf, row, row, row + 1, buf.get("reward", row, row),
+                                         buf.get("prev_reward", row, row))
+    y = [bool(gain[0, i] > learner.fg.label_threshold(int(spec.is_adversary[i])))
+         for i in range(env.n_agents)]
+    return gain[0], known[0], y
+
+
+def test_pursuit_label_faces_the_prey_within_the_cone():
+    """g_label pursuit: a predator facing the prey (0 deg) gets y = 1 although no catch
+    happened (the team label's r^{t+1} - r^t is 0: y = 0), 45 deg off it gets 0 with the
+    30 deg cone, facing away 0; the prey's column stays the team gain."""
+    gain, known, y = _pursuit_labels(0.0)
+    assert y[0] and known.all()
+    assert gain[0] == pytest.approx(0.02, abs=1e-4)           # the whole probe step
+    assert gain[3] == 0.0 and not y[3]                        # the prey: r - pr of no catch
+    assert not _pursuit_labels(math.radians(45))[2][0]
+    assert not _pursuit_labels(math.pi)[2][0]
+    assert not _pursuit_labels(0.0, g_label="team")[2][0]     # the sparse catch reward
+    with pytest.raises(ValueError, match="pursuit"):
+        TrainConfig(g_label="pursuit")                        # simple_spread: not this label

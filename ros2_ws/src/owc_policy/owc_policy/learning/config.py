@@ -24,7 +24,7 @@ from owc_sim.core.config import strict_from_dict
 ALGOS = ("maddpg", "ddpg", "rmaddpg", "marl_trans")
 METHODS = ("vc", "base")
 CRITIC_INPUTS = ("state", "features")
-G_LABELS = ("difference", "team", "matching")
+G_LABELS = ("difference", "team", "matching", "pursuit")
 VC_AIMS = ("view", "entity")  # where the search turns (vc.search)
 VC_SCORES = ("map", "belief")  # what g scores per candidate (vc.search)
 
@@ -199,8 +199,15 @@ class TrainConfig(World):
     assignment of agents to landmarks (the sum of agent-landmark distances, minimised over
     assignments), teammates at their new positions: every agent then has a landmark of its
     own to turn to, where eq. 1's minimum gives an agent that is nobody's nearest no signal,
-    and the label does not depend on the step length the actor chose. Training-time only;
-    acting is unchanged."""
+    and the label does not depend on the step length the actor chose. ``pursuit``
+    (predator_prey only; ours): the good agents' label is whether a ``g_probe`` step along
+    the direction taken brings the predator closer to the prey by more than ``g_probe``
+    cos(``g_cone_deg``), i.e. it faces within the cone of the way to the prey; the prey keeps
+    the team label. The catch reward is sparse (+10 per touch, nothing between), so with
+    ``team`` r^{t+1} - r^t > delta_r is 1 only on the step a catch starts and g learns no
+    direction (measured, 200K steps, seed 0, 10K episodes: capture 47.2 % OWC / 67.0 % Full
+    with vc against 80.7 / 73.0 % with base). keep_away and predator_prey with
+    ``difference`` or ``matching`` use ``team``. Training-time only; acting is unchanged."""
     vc_random_prob: float = 0.3
     """Ours: during training theta is a uniformly random candidate with this probability, else
     the f/g search result (Algorithm 2). Random directions give f and g data about every angle;
@@ -351,6 +358,9 @@ class TrainConfig(World):
         if self.vc_memory > 1 and self.f_theta_input:
             raise ValueError(f"--vc-memory={self.vc_memory}: f_theta_input turns the newest "
                              "scan bearings per candidate and reads no memory; use one of them")
+        if self.g_label == "pursuit" and self.task != "predator_prey":
+            raise ValueError(f"--g-label=pursuit is the predator_prey label (the way to the "
+                             f"prey), not for --task={self.task}; use matching or team")
         if self.g_cone_deg is not None and not (isinstance(self.g_cone_deg, (int, float))
                                                 and 0 < self.g_cone_deg < 90):
             raise ValueError(f"--g-cone-deg={self.g_cone_deg!r}: must be in (0, 90) deg, or "

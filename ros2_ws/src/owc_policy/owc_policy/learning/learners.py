@@ -162,7 +162,7 @@ class FGTrainer:
             b = bins[:, sel].reshape(-1)
             # every sampled row has its true next row (final rows, replay.py)
             lf = f_loss(team.f, hist, b.clamp_min(0), s_next, b >= 0)
-            y = (gain[:, sel] > self.label_threshold()).reshape(-1)
+            y = (gain[:, sel] > self.label_threshold(ti)).reshape(-1)
             gmask = known[:, sel].reshape(-1)
             theta = self.policy.angles[b.clamp_min(0)] if self.cfg.g_theta_input else None
             lg = g_loss(team.g, hist_g, s_next, y, gmask & (b >= 0), theta)
@@ -198,13 +198,15 @@ class FGTrainer:
         v = torch.stack(valid, -1)
         return with_memory(hist, old_f, v), with_memory(hist_g, old_g, v)
 
-    def label_threshold(self) -> float:
-        """What g's label compares the gain with: eq. 5's delta_r, or with the matching label
-        and ``g_cone_deg`` the probe's cost drop at the cone's edge (TrainConfig.g_cone_deg).
+    def label_threshold(self, team: int = 0) -> float:
+        """What g's label of team ``team`` (0 good, 1 adversary) compares the gain with:
+        eq. 5's delta_r, or with a probe label (matching on simple_spread, pursuit for the
+        predators) and ``g_cone_deg`` the probe's cost drop at the cone's edge.
         """
         cfg = self.cfg
-        if cfg.g_label == "matching" and cfg.g_cone_deg is not None and \
-                cfg.task == "simple_spread":
+        probe = (cfg.g_label == "matching" and cfg.task == "simple_spread") or \
+            (cfg.g_label == "pursuit" and team == 0)
+        if probe and cfg.g_cone_deg is not None:
             return cfg.g_probe * math.cos(math.radians(cfg.g_cone_deg))
         return cfg.delta_r
 
@@ -217,6 +219,8 @@ class FGTrainer:
         of the team reward that agent i's own move made (a difference reward, Wolpert and
         Tumer 2002), so teammates' progress does not count as the agent's view's merit.
         """
+        if self.cfg.g_label == "pursuit":
+            return self.pursuit_gain(buf, row, env, nrow, r - pr)
         if self.cfg.g_label == "team" or self.cfg.task != "simple_spread":
             gain = r - pr
             return gain, torch.isfinite(gain)
@@ -240,6 +244,25 @@ class FGTrainer:
         r_cf = SimpleSpread.team_reward(cf, lm[:, None])                # [N, A]
         gain = r_new[:, None] - r_cf
         return gain, torch.ones_like(gain, dtype=torch.bool)
+
+
+    def pursuit_gain(self, buf: ReplayBuffer, row, env, nrow, team_gain):
+        """g_label "pursuit" (predator_prey): (gain [N, A] m, known [N, A] bool). A good
+        agent's gain is how much a g_probe step from its old position along the direction
+        taken (its view direction after the step) shortens its distance to the prey's new
+        position; the prey's column is the team gain r^{t+1} - r^t.
+        """
+        a, e = self.spec.n_agents, self.spec.n_entities
+        prey = self.spec.is_adversary.index(True)
+        old = state_positions(buf.get("state", row, env), e)[:, :a]     # [N, A, 2] m
+        nstate = buf.get("state", nrow, env)
+        target = state_positions(nstate, e)[:, prey:prey + 1]            # [N, 1, 2] m
+        vd = nstate[:, 2 * e:].reshape(-1, 2, a).transpose(1, 2)       # [N, A, 2] cos, sin
+        gain = (old - target).norm(dim=-1) - \
+            (old + self.cfg.g_probe * vd - target).norm(dim=-1)
+        known = torch.ones_like(gain, dtype=torch.bool)
+        gain[:, prey], known[:, prey] = team_gain[:, prey], torch.isfinite(team_gain[:, prey])
+        return gain, known
 
 
 class OffPolicyLearner:
