@@ -245,7 +245,6 @@ class FGTrainer:
         gain = r_new[:, None] - r_cf
         return gain, torch.ones_like(gain, dtype=torch.bool)
 
-
     def pursuit_gain(self, buf: ReplayBuffer, row, env, nrow, team_gain):
         """g_label "pursuit" (predator_prey): (gain [N, A] m, known [N, A] bool). A good
         agent's gain is how much a g_probe step from its old position along the direction
