@@ -38,13 +38,16 @@ def main() -> None:
     p.add_argument("--flags", nargs="*", default=[], help='LABEL="train flags"')
     p.add_argument("--out", default=str(REPO / "results" / "ablation"))
     p.add_argument("--title", default="simple_spread, MADDPG + vc, OWC, seed 0")
+    p.add_argument("--metric", default="landmarks covered within 0.1 m at step 20",
+                   help="what the runs' success is (their task's; e.g. 'adversary captured "
+                        "during the episode' for predator_prey)")
     args = p.parse_args()
     runs = [r.split("=", 1) for r in args.runs]
     flags = dict(f.split("=", 1) for f in args.flags)
     curves = {label: curve(Path(d)) for label, d in runs}
     steps = sorted({s for c in curves.values() for s, _ in c})
     lines = [f"# Ablation: {args.title}", "",
-             "Success (landmarks covered within 0.1 m at step 20, %) of 500-episode evaluations "
+             f"Success ({args.metric}, %) of 500-episode evaluations "
              "during training (+- about 3 points), at equal env steps. Made by `"
              + shlex.join(["python", "benchmarks/ablation_report.py"] + sys.argv[1:]) + "`.", "",
              "| run | train flags | " + " | ".join(f"{s / 1e3:.0f}K" for s in steps)
@@ -69,7 +72,7 @@ def main() -> None:
         c = curves[label]
         ax.plot([s / 1e6 for s, _ in c], [v for _, v in c], marker=".", label=label)
     ax.set_xlabel("env steps (M)")
-    ax.set_ylabel("landmarks covered at step 20 (%)")
+    ax.set_ylabel(f"{args.metric} (%)", fontsize=8)
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)

@@ -118,9 +118,11 @@ def test_ablation_report_adds_the_final_evaluations(tmp_path):
     out = tmp_path / "abl"
     subprocess.run([sys.executable, str(REPO / "benchmarks" / "ablation_report.py"),
                     f"with memory={tmp_path / 'a'}", f"without={tmp_path / 'b'}",
-                    "--flags", "with memory=--vc-memory 3", "--out", str(out)],
+                    "--flags", "with memory=--vc-memory 3", "--out", str(out),
+                    "--metric", "adversary captured during the episode"],
                    check=True, capture_output=True)
     md = out.with_suffix(".md").read_text().splitlines()
+    assert md[2].startswith("Success (adversary captured during the episode, %) of 500-episode")
     assert "| with memory | `--vc-memory 3` | 40.0 | 60.5 | 86.1 +- 0.5 (10000 ep.) | " \
            "89.8 +- 0.5 (10000 ep.) |" in md
     assert "| without | `` | 40.0 | 60.5 |  |  |" in md
