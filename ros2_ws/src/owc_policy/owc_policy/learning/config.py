@@ -205,8 +205,9 @@ class TrainConfig(World):
     cos(``g_cone_deg``), i.e. it faces within the cone of the way to the prey; the prey keeps
     the team label. The catch reward is sparse (+10 per touch, nothing between), so with
     ``team`` r^{t+1} - r^t > delta_r is 1 only on the step a catch starts and g learns no
-    direction (measured, 200K steps, seed 0, 10K episodes: capture 47.2 % OWC / 67.0 % Full
-    with vc against 80.7 / 73.0 % with base). keep_away and predator_prey with
+    direction. Measured (200K steps, seed 0, 10K episodes, results/README.md): capture with
+    vc 47.2 % OWC / 67.0 % Full with ``team``, 66.0 / 86.5 % with ``pursuit``, against
+    80.7 / 73.0 % with base. keep_away and predator_prey with
     ``difference`` or ``matching`` use ``team``. Training-time only; acting is unchanged."""
     vc_random_prob: float = 0.3
     """Ours: during training theta is a uniformly random candidate with this probability, else
