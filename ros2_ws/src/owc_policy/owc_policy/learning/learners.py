@@ -31,7 +31,7 @@ from typing import Dict, List, Optional, Tuple
 import torch
 from torch import nn
 
-from owc_sim.core.env import state_positions
+from owc_sim.core.env import state_positions, state_view_dirs
 from owc_sim.core.scenarios import SimpleSpread
 
 from .config import TrainConfig
@@ -235,7 +235,7 @@ class FGTrainer:
         if self.cfg.g_label == "matching":
             # the direction taken is the agent's view direction after the step (state rows
             # end with cos / sin of every agent's view direction)
-            vd = nstate[:, 2 * e:].reshape(-1, 2, a).transpose(1, 2)   # [N, A, 2] cos, sin
+            vd = state_view_dirs(nstate, e)                            # [N, A, 2] cos, sin
             probe = cf.clone()
             probe[:, idx, idx] = old + self.cfg.g_probe * vd
             gain = matching_cost(cf, lm[:, None]) - matching_cost(probe, lm[:, None])
@@ -256,7 +256,7 @@ class FGTrainer:
         old = state_positions(buf.get("state", row, env), e)[:, :a]     # [N, A, 2] m
         nstate = buf.get("state", nrow, env)
         target = state_positions(nstate, e)[:, prey:prey + 1]            # [N, 1, 2] m
-        vd = nstate[:, 2 * e:].reshape(-1, 2, a).transpose(1, 2)       # [N, A, 2] cos, sin
+        vd = state_view_dirs(nstate, e)                                # [N, A, 2] cos, sin
         gain = (old - target).norm(dim=-1) - \
             (old + self.cfg.g_probe * vd - target).norm(dim=-1)
         known = torch.ones_like(gain, dtype=torch.bool)

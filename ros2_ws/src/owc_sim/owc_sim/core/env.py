@@ -143,6 +143,14 @@ def state_positions(state: torch.Tensor, n_entities: int) -> torch.Tensor:
     return state[..., :2 * n_entities].reshape(*state.shape[:-1], n_entities, 2)
 
 
+def state_view_dirs(state: torch.Tensor, n_entities: int) -> torch.Tensor:
+    """Every agent's view direction as a unit vector [..., A, 2] (cos, sin) of
+    ``BatchedEnv.state()`` rows (which end with A cosines, then A sines).
+    """
+    vd = state[..., 2 * n_entities:]
+    return vd.reshape(*state.shape[:-1], 2, vd.shape[-1] // 2).transpose(-1, -2)
+
+
 def make_env(cfg: EnvConfig, generator: Optional[torch.Generator] = None,
              backend: str = "auto") -> BatchedEnv:
     """The contract's entry point: an env of cfg.task with B = cfg.batch_size; backend one of
