@@ -463,6 +463,56 @@ def test_matching_label_gives_the_agent_nobody_needs_a_direction():
     assert gain_d[0, 1] == pytest.approx(0.0, abs=1e-6)   # eq. 1: agent 0 is nearer to L1
 
 
+def _known_matching_case(comm: str, g_label: str):
+    """Agent 0 faces L1 (-x); agent 2, outside its FOV, is the better agent for L1, so the
+    best assignment of all three sends agent 0 back to L0. Returns agent 0's gain."""
+    cfg = TrainConfig(**{**SMALL, "num_envs": 1, "comm": comm, "g_label": g_label})
+    env = make_env(EnvConfig(batch_size=1, max_steps=2, seed=3, comm=comm))
+    pol = Policy(cfg, EnvSpec.from_env(env))
+    learner = OffPolicyLearner(cfg, EnvSpec.from_env(env), pol,
+                               torch.Generator().manual_seed(0))
+    args = _one_step_gain_args(env, pol, learner, [[0.0, 0.0], [0.0, -0.9], [-0.5, 0.9]],
+                               [math.pi, math.pi / 2, -math.pi / 2],
+                               [[0.6, 0.0], [-0.55, 0.0], [0.0, -0.9]],
+                               torch.tensor([[[math.pi, 0.0], [math.pi / 2, 0.0],
+                                              [-math.pi / 2, 0.0]]]))  # absolute theta
+    gain, known = learner.fg.reward_gain(*args)
+    assert known.all()
+    return float(gain[0, 0]), cfg.g_probe
+
+
+def test_known_matching_counts_only_the_teammates_the_robot_knows_of():
+    """Without comm agent 0 has never seen agent 2 (61 deg off its 50 deg half-FOV) nor
+    agent 1 (behind), so its known_matching label is its own nearest landmark, L1: ahead,
+    +probe; the full matching (agent 2 takes L1) says -probe. With full comm it has heard
+    both, and the two labels agree."""
+    g_known, probe = _known_matching_case("none", "known_matching")
+    g_full, _ = _known_matching_case("none", "matching")
+    assert g_known == pytest.approx(probe, abs=1e-4)
+    assert g_full == pytest.approx(-probe, abs=1e-4)
+    assert _known_matching_case("full", "known_matching")[0] == pytest.approx(g_full, abs=1e-6)
+    with pytest.raises(ValueError, match="known_matching"):
+        TrainConfig(task="predator_prey", g_label="known_matching")
+
+
+def test_known_teammates_reads_own_views_heard_and_next_view():
+    from owc_policy.learning.learners import known_teammates, matching_cost
+    n, a, t, m = 1, 3, 2, 6
+    topo = torch.zeros(n, a, t, a, m, dtype=torch.bool)
+    heard = torch.zeros(n, a, t, a, dtype=torch.bool)
+    nxt = torch.zeros(n, a, m, dtype=torch.bool)
+    topo[0, 0, 0, 0, 1] = True     # agent 0 saw agent 1 two steps ago
+    topo[0, 1, 1, 0, 2] = True     # a row agent 1 heard from agent 0: not agent 1's own view
+    heard[0, 2, 1, 0] = True       # agent 2 heard agent 0
+    nxt[0, 1, 2] = True            # agent 1 turns to a view with agent 2 in it
+    k = known_teammates(topo, heard, nxt)[0]
+    assert k.tolist() == [[True, True, False], [False, True, True], [True, False, True]]
+    agents = torch.tensor([[0.0, 0.0], [1.0, 0.0]])
+    lms = torch.tensor([[0.9, 0.0], [0.1, 0.0]])
+    only0 = torch.tensor([True, False])  # agent 0 alone takes its nearest landmark
+    assert float(matching_cost(agents, lms, only0)) == pytest.approx(0.1, abs=1e-6)
+
+
 def test_matching_cost_is_the_best_assignment():
     from owc_policy.learning.learners import matching_cost
     agents = torch.tensor([[0.0, 0.0], [1.0, 0.0]])

@@ -24,7 +24,7 @@ from owc_sim.core.config import strict_from_dict
 ALGOS = ("maddpg", "ddpg", "rmaddpg", "marl_trans")
 METHODS = ("vc", "base")
 CRITIC_INPUTS = ("state", "features")
-G_LABELS = ("difference", "team", "matching", "pursuit")
+G_LABELS = ("difference", "team", "matching", "known_matching", "pursuit")
 VC_AIMS = ("view", "entity")  # where the search turns (vc.search)
 VC_SCORES = ("map", "belief")  # what g scores per candidate (vc.search)
 
@@ -199,7 +199,14 @@ class TrainConfig(World):
     assignment of agents to landmarks (the sum of agent-landmark distances, minimised over
     assignments), teammates at their new positions: every agent then has a landmark of its
     own to turn to, where eq. 1's minimum gives an agent that is nobody's nearest no signal,
-    and the label does not depend on the step length the actor chose. ``pursuit``
+    and the label does not depend on the step length the actor chose. ``known_matching``
+    (simple_spread; ours): ``matching`` with only the agents the robot has information about
+    counted in the assignment (itself, those in its own views of the last T steps or in the
+    view it turns to, those it heard from; learners.known_teammates), so the label is a
+    function of what g reads plus true positions: without communication ``matching``'s
+    best assignment depends on teammates the robot never saw, which g cannot predict (none
+    + vc crowded onto the same landmarks, all covered 27 %). With full comm it is
+    ``matching``. ``pursuit``
     (predator_prey only; ours): the good agents' label is whether a ``g_probe`` step along
     the direction taken brings the predator closer to the prey by more than ``g_probe``
     cos(``g_cone_deg``), i.e. it faces within the cone of the way to the prey; the prey keeps
@@ -362,6 +369,9 @@ class TrainConfig(World):
         if self.g_label == "pursuit" and self.task != "predator_prey":
             raise ValueError(f"--g-label=pursuit is the predator_prey label (the way to the "
                              f"prey), not for --task={self.task}; use matching or team")
+        if self.g_label == "known_matching" and self.task != "simple_spread":
+            raise ValueError(f"--g-label=known_matching assigns agents to landmarks "
+                             f"(simple_spread), not for --task={self.task}; use team")
         if self.g_cone_deg is not None and not (isinstance(self.g_cone_deg, (int, float))
                                                 and 0 < self.g_cone_deg < 90):
             raise ValueError(f"--g-cone-deg={self.g_cone_deg!r}: must be in (0, 90) deg, or "

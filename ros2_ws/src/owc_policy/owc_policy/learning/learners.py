@@ -96,10 +96,13 @@ def _permutations(a: int, device: torch.device) -> torch.Tensor:
     return torch.tensor(list(itertools.permutations(range(a))), device=device)
 
 
-def assignment_costs(agent_pos: torch.Tensor, landmark_pos: torch.Tensor):
+def assignment_costs(agent_pos: torch.Tensor, landmark_pos: torch.Tensor,
+                     counted: Optional[torch.Tensor] = None):
     """(costs [..., A!] m, perms [A!, A]): the sum of agent-landmark distances of every
     one-to-one assignment of agents to landmarks (A == L; agent i -> landmark perms[p, i]).
-    [..., A, 2], [..., L, 2] m. Brute force: A! x A terms, fine up to A ~ 7.
+    [..., A, 2], [..., L, 2] m. counted [..., A] bool: only these agents' distances count,
+    so the minimum is the best assignment of that subset (any one extends to a full
+    permutation). Brute force: A! x A terms, fine up to A ~ 7.
     """
     a = agent_pos.shape[-2]
     if landmark_pos.shape[-2] != a:
@@ -107,18 +110,37 @@ def assignment_costs(agent_pos: torch.Tensor, landmark_pos: torch.Tensor):
                          f"{landmark_pos.shape[-2]} and {a}")
     d = torch.cdist(agent_pos, landmark_pos.expand(*agent_pos.shape[:-2], a, 2))
     perms = _permutations(a, d.device)                                  # [P, A]
-    return d[..., torch.arange(a, device=d.device), perms].sum(-1), perms
+    dp = d[..., torch.arange(a, device=d.device), perms]                # [..., P, A] m
+    if counted is not None:
+        dp = dp * counted[..., None, :].to(dp.dtype)
+    return dp.sum(-1), perms
 
 
-def matching_cost(agent_pos: torch.Tensor, landmark_pos: torch.Tensor) -> torch.Tensor:
-    """The cost of the best one-to-one assignment of agents to landmarks: [...] m."""
-    return assignment_costs(agent_pos, landmark_pos)[0].min(-1).values
+def matching_cost(agent_pos: torch.Tensor, landmark_pos: torch.Tensor,
+                  counted: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """The cost of the best one-to-one assignment of agents (those ``counted``, default all)
+    to landmarks: [...] m.
+    """
+    return assignment_costs(agent_pos, landmark_pos, counted)[0].min(-1).values
 
 
 def best_assignment(agent_pos: torch.Tensor, landmark_pos: torch.Tensor) -> torch.Tensor:
     """[..., A] long: each agent's landmark in the best one-to-one assignment."""
     costs, perms = assignment_costs(agent_pos, landmark_pos)
     return perms[costs.argmin(-1)]
+
+
+def known_teammates(topology: torch.Tensor, heard: torch.Tensor,
+                    next_self_topology: torch.Tensor) -> torch.Tensor:
+    """[N, A(i), A(j)] bool: the agents robot i has information about at a decision step:
+    itself, those in its own views of the last T steps or in the view it turns to (g's
+    S-hat input), and those it heard from in the last T steps (g_label "known_matching").
+    topology [N, A, T, A, M], heard [N, A, T, A] bool, next_self_topology [N, A, M].
+    """
+    a = heard.shape[-1]
+    own_rows = torch.stack([topology[:, i, :, i, :a] for i in range(a)], 1)  # [N, A, T, A]
+    return own_rows.any(2) | heard.any(2) | next_self_topology[..., :a].bool() | \
+        torch.eye(a, dtype=torch.bool, device=heard.device)
 
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -204,7 +226,8 @@ class FGTrainer:
         predators) and ``g_cone_deg`` the probe's cost drop at the cone's edge.
         """
         cfg = self.cfg
-        probe = (cfg.g_label == "matching" and cfg.task == "simple_spread") or \
+        probe = (cfg.g_label in ("matching", "known_matching") and
+                 cfg.task == "simple_spread") or \
             (cfg.g_label == "pursuit" and team == 0)
         if probe and cfg.g_cone_deg is not None:
             return cfg.g_probe * math.cos(math.radians(cfg.g_cone_deg))
@@ -232,13 +255,19 @@ class FGTrainer:
         cf = new[:, None].repeat(1, a, 1, 1)                            # [N, A(i), A, 2]
         idx = torch.arange(a, device=cf.device)
         cf[:, idx, idx] = old
-        if self.cfg.g_label == "matching":
+        if self.cfg.g_label in ("matching", "known_matching"):
             # the direction taken is the agent's view direction after the step (state rows
             # end with cos / sin of every agent's view direction)
             vd = state_view_dirs(nstate, e)                            # [N, A, 2] cos, sin
             probe = cf.clone()
             probe[:, idx, idx] = old + self.cfg.g_probe * vd
-            gain = matching_cost(cf, lm[:, None]) - matching_cost(probe, lm[:, None])
+            counted = None
+            if self.cfg.g_label == "known_matching":
+                counted = known_teammates(buf.get("topology", row, env),
+                                          buf.get("heard", row, env),
+                                          buf.get("self_topology", nrow, env))
+            gain = matching_cost(cf, lm[:, None], counted) - \
+                matching_cost(probe, lm[:, None], counted)
             return gain, torch.ones_like(gain, dtype=torch.bool)
         r_new = SimpleSpread.team_reward(new, lm)                       # [N]
         r_cf = SimpleSpread.team_reward(cf, lm[:, None])                # [N, A]
