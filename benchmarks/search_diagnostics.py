@@ -43,7 +43,7 @@ MODES = ("search", "true_view", "soft_view", "oracle")
 def assigned_bearing(pos: torch.Tensor, a: int):
     """(bearing [B, A] rad, distance [B, A] m) of each agent's landmark in the best one-to-one
     assignment (agents first in pos [B, E, 2]; the matching of g's label)."""
-    from owc_policy.learning.learners import best_assignment
+    from owc_policy.learning.fg_train import best_assignment
     lm = best_assignment(pos[:, :a], pos[:, a:2 * a])                   # [B, A]
     vec = pos[:, a:][torch.arange(pos.shape[0])[:, None], lm] - pos[:, :a]
     return torch.atan2(vec[..., 1], vec[..., 0]), vec.norm(dim=-1)

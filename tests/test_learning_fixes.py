@@ -496,7 +496,7 @@ def test_known_matching_counts_only_the_teammates_the_robot_knows_of():
 
 
 def test_known_teammates_reads_own_views_heard_and_next_view():
-    from owc_policy.learning.learners import known_teammates, matching_cost
+    from owc_policy.learning.fg_train import known_teammates, matching_cost
     n, a, t, m = 1, 3, 2, 6
     topo = torch.zeros(n, a, t, a, m, dtype=torch.bool)
     heard = torch.zeros(n, a, t, a, dtype=torch.bool)
@@ -514,7 +514,7 @@ def test_known_teammates_reads_own_views_heard_and_next_view():
 
 
 def test_matching_cost_is_the_best_assignment():
-    from owc_policy.learning.learners import matching_cost
+    from owc_policy.learning.fg_train import matching_cost
     agents = torch.tensor([[0.0, 0.0], [1.0, 0.0]])
     lms = torch.tensor([[0.9, 0.0], [0.1, 0.0]])    # the crossed assignment is the best
     assert float(matching_cost(agents, lms)) == pytest.approx(0.2, abs=1e-6)

@@ -7,8 +7,9 @@
     policy.reset()                                     # new episode (R-MADDPG state)
 
 Modules: config (TrainConfig), features, networks, vc (f / g, 36-angle search), policy
-(Policy.act), replay, learners, checkpoint (save / load / load_policy / export), train and
-evaluate (CLIs: python -m owc_policy.learning.train / .evaluate).
+(Policy.act), replay, fg_train (f / g updates and g's labels), learners, checkpoint (save /
+load / load_policy / export), train and evaluate (CLIs: python -m owc_policy.learning.train /
+.evaluate).
 """
 from .checkpoint import CheckpointError, load_policy
 from .config import TrainConfig

@@ -202,7 +202,7 @@ class TrainConfig(World):
     and the label does not depend on the step length the actor chose. ``known_matching``
     (simple_spread; ours): ``matching`` with only the agents the robot has information about
     counted in the assignment (itself, those in its own views of the last T steps or in the
-    view it turns to, those it heard from; learners.known_teammates), so the label is a
+    view it turns to, those it heard from; fg_train.known_teammates), so the label is a
     function of what g reads plus true positions: without communication ``matching``'s
     best assignment depends on teammates the robot never saw, which g cannot predict (none
     + vc crowded onto the same landmarks, all covered 27 %). With full comm it is
