@@ -206,7 +206,10 @@ class TrainConfig(World):
     function of what g reads plus true positions: without communication ``matching``'s
     best assignment depends on teammates the robot never saw, which g cannot predict (none
     + vc crowded onto the same landmarks, all covered 27 %). With full comm it is
-    ``matching``. ``pursuit``
+    ``matching``. Measured without comm (MADDPG none + vc, 800K steps, seed 0, 10K episodes,
+    results/ablation_known.md): 66.9 % with ``matching``, 81.1 % with ``known_matching``
+    (all covered 60 %), 86.5 % (89.6 with ``vc_score belief``) with ``vc_memory`` 3 too;
+    none base 84.9 %. ``pursuit``
     (predator_prey only; ours): the good agents' label is whether a ``g_probe`` step along
     the direction taken brings the predator closer to the prey by more than ``g_probe``
     cos(``g_cone_deg``), i.e. it faces within the cone of the way to the prey; the prey keeps
@@ -289,7 +292,10 @@ class TrainConfig(World):
     the ``map`` search (86.0 without, same seed) but 89.8 % with ``vc_score belief`` (86.4
     without; 87.0 over 3 seeds); Full: 88.0 map, 91.1 belief (87.1 / 88.9 without, same
     seed). What memory adds to f shows in its probabilities; the binarised view throws it
-    away. The shipped owc_vc / full_vc use 3."""
+    away. Without comm, with ``g_label known_matching`` (800K, seed 0, 10K episodes;
+    results/ablation_known.md): 86.5 % map / 89.6 % belief against 81.1 / 80.9 without
+    memory, where a robot must remember teammates it saw. The shipped owc_vc / full_vc /
+    none_vc use 3."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
