@@ -262,7 +262,7 @@ def _one_step_gain_args(env, pol, learner, agent_pos, agent_dir, landmarks, act)
     learner.record(nobs, fin, torch.zeros_like(r), r, done, env.state(), final=True)
     buf, row = learner.buffer, torch.zeros(1, dtype=torch.long)
     return (buf, row, row, row + 1, buf.get("reward", row, row),
-            buf.get("prev_reward", row, row))
+            buf.get("prev_reward", row, row), buf.obs(row, row), buf.obs(row + 1, row))
 
 
 def test_g_label_is_the_agents_own_contribution():
@@ -636,7 +636,8 @@ def _pursuit_labels(facing: float, g_label: str = "pursuit"):
     learner.record(nobs, fin, torch.zeros_like(r), r, done, env.state(), final=True)
     buf, row = learner.buffer, torch.zeros(1, dtype=torch.long)
     gain, known = learner.fg.reward_gain(buf, row, row, row + 1, buf.get("reward", row, row),
-                                         buf.get("prev_reward", row, row))
+                                         buf.get("prev_reward", row, row),
+                                         buf.obs(row, row), buf.obs(row + 1, row))
     y = [bool(gain[0, i] > learner.fg.label_threshold(int(spec.is_adversary[i])))
          for i in range(env.n_agents)]
     return gain[0], known[0], y

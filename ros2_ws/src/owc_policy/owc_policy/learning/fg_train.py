@@ -102,7 +102,7 @@ class FGTrainer:
         _, state, comm = obs_vectors(o, None, a)
         bins = buf.get("bins", row, env)
         r, pr = buf.get("reward", row, env), buf.get("prev_reward", row, env)
-        gain, known = self.reward_gain(buf, row, env, nrow, r, pr)      # [N, A]: every team
+        gain, known = self.reward_gain(buf, row, env, nrow, r, pr, o, o2)  # [N, A]: every team
         # the older rows are read and decoded once per update, for every vc team
         past = self.memory_rows(buf, row, env) if self.cfg.vc_memory > 1 else None
         for ti, opt in self.opts.items():
@@ -167,7 +167,7 @@ class FGTrainer:
             return cfg.g_probe * math.cos(math.radians(cfg.g_cone_deg))
         return cfg.delta_r
 
-    def reward_gain(self, buf: ReplayBuffer, row, env, nrow, r, pr):
+    def reward_gain(self, buf: ReplayBuffer, row, env, nrow, r, pr, o, o2):
         """(gain [N, A], known [N, A] bool): what eq. 5 compares with delta_r.
 
         g_label "team": r^{t+1} - r^t of the shared reward (unknown at an episode's first
@@ -175,6 +175,8 @@ class FGTrainer:
         its P^t), R = eq. 1 on the true positions of the replay's state rows: the change
         of the team reward that agent i's own move made (a difference reward, Wolpert and
         Tumer 2002), so teammates' progress does not count as the agent's view's merit.
+        ``o`` / ``o2`` are the sampled rows' and their next rows' observations (buf.obs),
+        already read by update, so known_matching does not read the replay again.
         """
         if self.cfg.g_label == "pursuit":
             return self.pursuit_gain(buf, row, env, nrow, r - pr)
@@ -197,9 +199,7 @@ class FGTrainer:
             probe[:, idx, idx] = old + self.cfg.g_probe * vd
             counted = None
             if self.cfg.g_label == "known_matching":
-                counted = known_teammates(buf.get("topology", row, env),
-                                          buf.get("heard", row, env),
-                                          buf.get("self_topology", nrow, env))
+                counted = known_teammates(o.topology, o.heard, o2.self_topology)
             gain = matching_cost(cf, lm[:, None], counted) - \
                 matching_cost(probe, lm[:, None], counted)
             return gain, torch.ones_like(gain, dtype=torch.bool)
