@@ -9,6 +9,7 @@ training: uniform random actions and the scripted observation-only policy
 from __future__ import annotations
 
 import csv
+import json
 import math
 import sys
 from pathlib import Path
@@ -29,6 +30,12 @@ PAPER_T1 = {
     "marl_trans": [(72, 8.6), (53, 3.8), (71, 7.5), (26, 3.5), (58, 7.1), (37, 6.2)],
 }
 NAMES = {"maddpg": "MADDPG", "ddpg": "DDPG", "rmaddpg": "R-MADDPG", "marl_trans": "MARL-TRANS"}
+# vc training recipes beside the defaults (ours, beyond the paper): name -> (the train flags,
+# the config.json values those flags give, the tables' method label). paper_grid.py --recipe
+# runs simple_spread vc cells with them; their rows stay apart from the default vc cells.
+RECIPES = {"km3": ("--g-label known_matching --vc-memory 3",
+                   {"g_label": "known_matching", "vc_memory": 3},
+                   "vc, known_matching + memory 3")}
 EXTRA = [("success_r02", "0.2 m"), ("reached_any", "reached any step"),
          ("all_covered", "all covered")]
 
@@ -41,6 +48,30 @@ def team_size(c: Dict) -> int:
 def is_main(c: Dict) -> bool:
     """The cells the issue's claims are about: MADDPG on simple_spread, the paper's N = 3."""
     return c["task"] == "simple_spread" and c["algo"] == "maddpg" and team_size(c) == PAPER_N
+
+
+def method_key(r: Dict) -> str:
+    """The method of a cell or eval row in the tables' keys: 'vc' / 'base', or 'vc+km3' for a
+    row trained with a RECIPES recipe."""
+    return r["method"] + (f"+{r['recipe']}" if r.get("recipe") else "")
+
+
+def check_recipe(r: Dict, runs: Path) -> None:
+    """Refuse a recipe row whose run's config.json does not hold the recipe's values (or that
+    has no config.json), so a table row cannot claim a recipe its run did not use."""
+    if not r.get("recipe"):
+        return
+    if r["recipe"] not in RECIPES:
+        raise ValueError(f"{r['name']}: unknown recipe {r['recipe']!r} (known: "
+                         f"{', '.join(RECIPES)})")
+    f = runs / r["name"] / "config.json"
+    if not f.exists():
+        raise ValueError(f"{r['name']}: recipe {r['recipe']!r} but no {f} to check it against")
+    cfg = json.loads(f.read_text())
+    bad = {k: cfg.get(k) for k, v in RECIPES[r["recipe"]][1].items() if cfg.get(k) != v}
+    if bad:
+        raise ValueError(f"{r['name']}: recipe {r['recipe']!r} needs "
+                         f"{RECIPES[r['recipe']][1]}, its config.json has {bad}")
 
 
 def curve(run_dir: Path) -> List[tuple]:
@@ -86,12 +117,12 @@ def _mean_ci(values: List[float], ci_one: float):
 
 def aggregate(rows: List[Dict], n_agents: int = PAPER_N) -> Dict:
     """(task, algo, comm, method, adv_method) -> means over seeds, of the runs with a team of
-    ``n_agents`` (a row without the field is the paper's N = 3)."""
+    ``n_agents`` (a row without the field is the paper's N = 3); method is method_key's."""
     groups: Dict = {}
     for r in rows:
         if team_size(r) != n_agents:
             continue
-        key = (r["task"], r["algo"], r["comm"], r["method"], r["adv_method"])
+        key = (r["task"], r["algo"], r["comm"], method_key(r), r["adv_method"])
         groups.setdefault(key, []).append(r)
     out = {}
     for k, rs in groups.items():
@@ -162,19 +193,27 @@ def _run_columns(a: Dict, runs: Path) -> Dict[str, str]:
                              for r in a["rows"])}
 
 
+def method_label(method: str) -> str:
+    """'vc' / 'base' as they are; 'vc+km3' -> RECIPES' label of km3."""
+    return RECIPES[method.split("+", 1)[1]][2] if "+" in method else method
+
+
 def main_table(agg: Dict, refs: Dict, runs: Path) -> List[str]:
     """The MADDPG simple_spread rows with every metric, the curves' figures, the references."""
     lines = ["| comm | method | seeds | steps | success 0.1 m % | 0.2 m % | reached any step % | "
              "all covered % | steps to 80 % | steps to 85 % | last-20 % band +- | train min |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    recipes = [f"vc+{k}" for k in RECIPES
+               if any(key[1] == "maddpg" and key[3] == f"vc+{k}" for key in agg)]
     for comm in COMMS:
-        for method in ("vc", "base"):
+        for method in ["vc"] + recipes + ["base"]:
             a = agg.get(("simple_spread", "maddpg", comm, method, None))
+            label = method_label(method)
             if not a:
-                lines.append(f"| {comm} | {method} | - | - | not run | | | | | | | |")
+                lines.append(f"| {comm} | {label} | - | - | not run | | | | | | | |")
                 continue
             c = _run_columns(a, runs)
-            lines.append(f"| {comm} | {method} | {a['n']} | {a['rows'][0]['steps']} | {_fmt(a)} | "
+            lines.append(f"| {comm} | {label} | {a['n']} | {a['rows'][0]['steps']} | {_fmt(a)} | "
                          f"{c['extra']} | {c['s80']} | {c['s85']} | {c['band']} | {c['mins']} |")
     for name, comms in (("scripted", COMMS), ("random", ["owc"])):
         for comm in comms:  # random actions ignore what is heard: one row
@@ -213,24 +252,25 @@ def belief_table(agg: Dict) -> List[str]:
     and the base cell beside."""
     lines = ["| algorithm | comm | seeds | vc, map % | vc, belief % | belief - map | base % | "
              "belief - base |", "|---|---|---|---|---|---|---|---|"]
-    for algo in ALGOS:
-        for comm in COMMS:
-            a = agg.get(("simple_spread", algo, comm, "vc", None))
-            rs = [r for r in (a["rows"] if a else []) if "belief" in r]
-            if not rs:
-                continue
-            vals = [r["belief"]["success_rate"] for r in rs]
-            mean, ci = _mean_ci(vals, rs[0]["belief"]["ci95"])
-            m_map = sum(r["success_rate"] for r in rs) / len(rs)
-            b = agg.get(("simple_spread", algo, comm, "base", None))
-            gap = f"{mean - b['mean']:+.1f}" if b else "-"
-            lines.append(f"| {NAMES[algo]} | {comm} | {len(rs)} | {m_map:.1f} | {mean:.1f} +- "
-                         f"{ci:.1f} | {mean - m_map:+.1f} | {_fmt(b)} | {gap} |")
+    for algo, comm, method in [(al, c, m) for al in ALGOS
+                               for m in ["vc"] + [f"vc+{k}" for k in RECIPES] for c in COMMS]:
+        a = agg.get(("simple_spread", algo, comm, method, None))
+        rs = [r for r in (a["rows"] if a else []) if "belief" in r]
+        if not rs:
+            continue
+        name = NAMES[algo] + ("" if method == "vc" else f", {method_label(method)}")
+        vals = [r["belief"]["success_rate"] for r in rs]
+        mean, ci = _mean_ci(vals, rs[0]["belief"]["ci95"])
+        m_map = sum(r["success_rate"] for r in rs) / len(rs)
+        b = agg.get(("simple_spread", algo, comm, "base", None))
+        gap = f"{mean - b['mean']:+.1f}" if b else "-"
+        lines.append(f"| {name} | {comm} | {len(rs)} | {m_map:.1f} | {mean:.1f} +- "
+                     f"{ci:.1f} | {mean - m_map:+.1f} | {_fmt(b)} | {gap} |")
     return lines
 
 
 def write_csv(rows: List[Dict], path: Path) -> None:
-    keys = ["task", "n_agents", "algo", "comm", "method", "adv_method", "seed", "steps", "episodes",
+    keys = ["task", "n_agents", "algo", "comm", "method", "recipe", "adv_method", "seed", "steps", "episodes",
             "success_rate", "ci95", "success_r02", "reached_any", "all_covered", "mean_reward",
             "arrival_10", "arrival_20", "success_belief", "train_wall_s", "name"]
     with open(path, "w", newline="") as fh:
@@ -248,6 +288,8 @@ def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = N
     runs = runs or REPO / "runs" / "grid"
     res_dir = res_dir or REPO / "results"
     res_dir.mkdir(parents=True, exist_ok=True)
+    for r in rows:
+        check_recipe(r, runs)
     write_csv(rows, res_dir / "grid.csv")
     agg = aggregate(rows)
     ref_eps = getattr(args, "ref_episodes", 10_000)

@@ -12,6 +12,12 @@ Grids (every cell = one training run + one batched evaluation of its final check
   with {vc, base} (shared with Table I), the adversarial tasks with the paper's two cases:
   both teams with vc ("both vc") and only the adversary with vc ("adv vc": good team base).
 
+``--recipe km3`` trains the selected simple_spread vc cells with a vc recipe of ours
+(grid_report.RECIPES) instead, as cells <cell>_km3 with rows of their own in table1.md:
+
+    .venv/bin/python benchmarks/paper_grid.py --only main --methods vc --recipe km3 \
+        --steps 800000 --seeds 0 1 2 --episodes 10000 --jobs 2
+
 Runs go to runs/grid/<cell>/ (``--runs-dir``; train + eval.json); finished cells are skipped,
 so the command can be re-run to resume. ``--jobs`` runs execute at once, one torch thread each.
 ``--only table1|fig6|main`` (and ``--comms``, ``--methods``) restrict the grid; ``--report``
@@ -41,8 +47,8 @@ from typing import Dict, List, Tuple
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
-from grid_report import (ALGOS, COMMS, PAPER_N, SCALE_N, is_main, team_size,  # noqa: E402
-                         write_outputs)
+from grid_report import (ALGOS, COMMS, PAPER_N, RECIPES, SCALE_N, is_main,  # noqa: E402
+                         team_size, write_outputs)
 from grid_runners import GridProgress, import_ray, ray_init, run_local, run_ray  # noqa: E402
 from machine import machine_info, machine_line  # noqa: E402
 PY = sys.executable
@@ -101,11 +107,21 @@ def cell_steps(c: Dict, args) -> int:
     return main if is_main(c) else args.steps
 
 
+def with_recipe(jobs: List[Dict], recipe: str) -> List[Dict]:
+    """``--recipe``: the simple_spread vc cells of ``jobs`` (N = 3) trained with a
+    grid_report.RECIPES recipe; the other cells have no recipe and are dropped."""
+    if recipe not in RECIPES:
+        raise ValueError(f"--recipe {recipe!r}: known recipes are {', '.join(RECIPES)}")
+    return [{**c, "recipe": recipe} for c in jobs if c["task"] == "simple_spread"
+            and c["method"] == "vc" and team_size(c) == PAPER_N]
+
+
 def cell_name(c: Dict, seed: int) -> str:
     adv = f"_adv{c['adv_method']}" if c["adv_method"] and c["adv_method"] != c["method"] else ""
     n = team_size(c)  # the paper's N = 3 keeps the names it always had
     team = f"_n{n}" if n != PAPER_N else ""
-    return f"{c['task']}{team}_{c['algo']}_{c['comm']}_{c['method']}{adv}_s{seed}"
+    recipe = f"_{c['recipe']}" if c.get("recipe") else ""
+    return f"{c['task']}{team}_{c['algo']}_{c['comm']}_{c['method']}{recipe}{adv}_s{seed}"
 
 
 def cell_done(runs: Path, name: str) -> bool:
@@ -176,6 +192,8 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
     if c["adv_method"]:
         cmd += ["--adv-method", c["adv_method"]]
     cmd += ["--n-agents", str(team_size(c))]
+    if c.get("recipe"):
+        cmd += shlex.split(RECIPES[c["recipe"]][0])
     cmd += shlex.split(args.train_args)
     if (runs / name / "checkpoint").exists():
         cmd += ["--resume"]
@@ -193,6 +211,8 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
         train_s = json.loads(summ.read_text()).get("train_wall_s", train_s)
     res.update(seed=seed, steps=steps, train_wall_s=round(train_s, 1), name=name,
                n_agents=team_size(c))
+    if c.get("recipe"):
+        res["recipe"] = c["recipe"]
     ev.write_text(json.dumps(res, sort_keys=True))
     print(f"{name}: {res['success_rate']:.1f} +- {res['ci95']:.1f}  ({train_s:.0f} s)",
           flush=True)
@@ -252,6 +272,10 @@ def main() -> None:
                         "(that has its checkpoint) again with the search scoring f's belief "
                         "(evaluate --vc-score belief; its eval_belief.json), --main-episodes "
                         "episodes")
+    p.add_argument("--recipe", choices=sorted(RECIPES), default=None,
+                   help="train the selected simple_spread vc cells (N = 3) with this vc recipe "
+                        "instead (grid_report.RECIPES: km3 = " + RECIPES["km3"][0] + "); "
+                        "cells named <cell>_<recipe>, rows of their own in table1.md")
     p.add_argument("--command", default=None, help="command line to record in table1.md")
     args = p.parse_args()
     if (args.address or args.gpus_per_cell) and not args.ray:
@@ -267,7 +291,12 @@ def main() -> None:
             p.error(f"--n-agents {args.n_agents}: team sizes of the scale cells are >= 2 and "
                     "not 3 (N = 3 is the main grid's)")
     scale_n = tuple(args.n_agents or SCALE_N)
-    jobs = [(c, s) for s in args.seeds for c in cells(pick, scale_n) if selected(c, args)]
+    picked = [c for c in cells(pick, scale_n) if selected(c, args)]
+    if args.recipe:
+        picked = with_recipe(picked, args.recipe)
+        if not picked:
+            p.error(f"--recipe {args.recipe}: no simple_spread vc cell (N = 3) is selected")
+    jobs = [(c, s) for s in args.seeds for c in picked]
     jobs.sort(key=lambda j: (not is_main(j[0]), j[1]))  # the claims' cells first
     machine = machine_info(1)
     print(machine_line(1) + " (each cell: one training process, 1 torch and 1 numba thread)",

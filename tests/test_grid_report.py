@@ -127,3 +127,60 @@ def test_ablation_report_adds_the_final_evaluations(tmp_path):
            "89.8 +- 0.5 (10000 ep.) |" in md
     assert "| without | `` | 40.0 | 60.5 |  |  |" in md
     assert out.with_suffix(".png").stat().st_size > 0
+
+
+def test_recipe_cells_have_their_own_names_rows_and_a_checked_config(tmp_path, monkeypatch):
+    """paper_grid --recipe km3: only the simple_spread vc cells, named <cell>_km3, with the
+    recipe's train flags; their rows stay apart from the default vc cells in table1.md, and a
+    row whose config.json lacks the recipe's values is refused."""
+    import argparse
+    import json
+    import paper_grid
+    import pytest
+    from grid_report import aggregate, check_recipe, main_table
+    km = paper_grid.with_recipe(paper_grid.cells("all"), "km3")
+    assert km and all(c["task"] == "simple_spread" and c["method"] == "vc" and
+                      paper_grid.team_size(c) == 3 for c in km)
+    main = next(c for c in km if paper_grid.is_main(c) and c["comm"] == "none")
+    assert paper_grid.cell_name(main, 1) == "simple_spread_maddpg_none_vc_km3_s1"
+    with pytest.raises(ValueError, match="known recipes are km3"):
+        paper_grid.with_recipe(km, "nope")
+    args = argparse.Namespace(steps=100, main_steps=None, main_episodes=None, episodes=4,
+                              runs_dir=str(tmp_path), train_args="")
+    main_name, seen = paper_grid.cell_name(main, 1), []
+
+    def fake_run(cmd, log, what):  # records the command; the evaluation writes eval.json
+        seen.append(cmd)
+        (tmp_path / main_name / "eval.json").write_text(json.dumps({"success_rate": 1.0,
+                                                                    "ci95": 0.1}))
+    monkeypatch.setattr(paper_grid, "_run", fake_run)
+    res = paper_grid.run_cell(main, 1, args)
+    flags = " ".join(seen[0])
+    assert "--g-label known_matching --vc-memory 3" in flags and "--name " + main_name in flags
+    assert res["recipe"] == "km3"
+    plain = _row("none", 3, 0, 66.0)
+    rec = {**_row("none", 3, 1, 86.0), "recipe": "km3", "name": main_name}
+    agg = aggregate([plain, rec])
+    assert agg[("simple_spread", "maddpg", "none", "vc", None)]["mean"] == 66.0
+    assert agg[("simple_spread", "maddpg", "none", "vc+km3", None)]["mean"] == 86.0
+    none_rows = [ln for ln in main_table(agg, _refs(), tmp_path)
+                 if ln.startswith("| none |") and "(reference)" not in ln]
+    assert [ln.split(" | ")[1] for ln in none_rows] == \
+        ["vc", "vc, known_matching + memory 3", "base"]
+    assert "86.0 +- " in none_rows[1] and "not run" in none_rows[2]
+    with pytest.raises(ValueError, match="no .*config.json"):
+        check_recipe(rec, tmp_path)
+    (tmp_path / main_name / "config.json").write_text(json.dumps({"g_label": "matching",
+                                                                  "vc_memory": 3}))
+    with pytest.raises(ValueError, match="'g_label': 'matching'"):
+        check_recipe(rec, tmp_path)
+    (tmp_path / main_name / "config.json").write_text(json.dumps({"g_label": "known_matching",
+                                                                  "vc_memory": 3}))
+    check_recipe(rec, tmp_path)
+    check_recipe(plain, tmp_path)  # no recipe: nothing to check
+
+
+def _refs():
+    one = {"success_rate": 1.0, "ci95": 0.1, "success_r02": 2.0, "reached_any": 3.0,
+           "all_covered": 0.0}
+    return {"scripted": {c: one for c in ("full", "owc", "none")}, "random": {"owc": one}}
