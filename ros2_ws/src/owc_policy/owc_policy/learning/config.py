@@ -209,7 +209,10 @@ class TrainConfig(World):
     ``matching``. Measured without comm (MADDPG none + vc, 800K steps, seed 0, 10K episodes,
     results/ablation_known.md): 66.9 % with ``matching``, 81.1 % with ``known_matching``
     (all covered 60 %), 86.5 % (89.6 with ``vc_score belief``) with ``vc_memory`` 3 too;
-    none base 84.9 %. ``pursuit``
+    seed 1 of that: 81.5 % (86.7 belief); none base 84.9 %. At OWC with ``vc_memory`` 3
+    (seed 0) it neither helps nor loses: 86.6 / 89.2 % map / belief against 86.1 / 89.8
+    with ``matching``. Not the default yet (Full not run; paper_grid.py --recipe km3 runs
+    the cells). ``pursuit``
     (predator_prey only; ours): the good agents' label is whether a ``g_probe`` step along
     the direction taken brings the predator closer to the prey by more than ``g_probe``
     cos(``g_cone_deg``), i.e. it faces within the cone of the way to the prey; the prey keeps
@@ -294,8 +297,8 @@ class TrainConfig(World):
     seed). What memory adds to f shows in its probabilities; the binarised view throws it
     away. Without comm, with ``g_label known_matching`` (800K, seed 0, 10K episodes;
     results/ablation_known.md): 86.5 % map / 89.6 % belief against 81.1 / 80.9 without
-    memory, where a robot must remember teammates it saw. The shipped owc_vc / full_vc /
-    none_vc use 3."""
+    memory, where a robot must remember teammates it saw (seed 1: 81.5 / 86.7). The shipped
+    owc_vc / full_vc / none_vc use 3."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
