@@ -98,7 +98,8 @@ def main() -> dict:
     for i, xs in lat.items():
         p50, p99 = percentile(xs, 50), percentile(xs, 99)
         worst = max(worst, p99)
-        print(f"  robot{i}: n={len(xs)}  p50 {p50:.1f} ms  p99 {p99:.1f} ms  max {max(xs, default=float('nan')):.1f} ms")
+        top = max(xs, default=float("nan"))
+        print(f"  robot{i}: n={len(xs)}  p50 {p50:.1f} ms  p99 {p99:.1f} ms  max {top:.1f} ms")
         res[f"robot{i}_n"] = len(xs)
         res[f"robot{i}_p50_ms"] = round(p50, 2)
         res[f"robot{i}_p99_ms"] = round(p99, 2)

@@ -270,9 +270,9 @@ def belief_table(agg: Dict) -> List[str]:
 
 
 def write_csv(rows: List[Dict], path: Path) -> None:
-    keys = ["task", "n_agents", "algo", "comm", "method", "recipe", "adv_method", "seed", "steps", "episodes",
-            "success_rate", "ci95", "success_r02", "reached_any", "all_covered", "mean_reward",
-            "arrival_10", "arrival_20", "success_belief", "train_wall_s", "name"]
+    keys = ["task", "n_agents", "algo", "comm", "method", "recipe", "adv_method", "seed", "steps",
+            "episodes", "success_rate", "ci95", "success_r02", "reached_any", "all_covered",
+            "mean_reward", "arrival_10", "arrival_20", "success_belief", "train_wall_s", "name"]
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
@@ -299,8 +299,8 @@ def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = N
              "Success = fraction of landmarks with an agent centre within 0.1 m at step 20 "
              "(MPE's occupied test; the paper's radius is unstated, so 0.2 m, 'reached at any "
              "step' and 'all covered' are beside it). Ours +- = 95% interval (one seed: over "
-             "episodes; several seeds: a t interval between seeds); paper +- as printed. The final "
-             "checkpoint of every run is scored (no picking of the best evaluation).", "",
+             "episodes; several seeds: a t interval between seeds); paper +- as printed. The "
+             "final checkpoint of every run is scored (no picking of the best evaluation).", "",
              "## MADDPG (the issue's claims)", ""]
     lines += main_table(agg, refs, runs)
     lines += ["", f"References: {ref_eps} episodes each, no training. 'steps to 80 / 85 %': "

@@ -93,7 +93,8 @@ def main() -> None:
     pts = curve(run_dir)
     print(f"eval: {args.episodes} episodes in {eval_s:.1f} s, success {res['success_rate']:.1f}%"
           f" (0.2 m {res['success_r02']:.1f}%)", flush=True)
-    out = {**costs, "machine": machine, "run": str(run_dir), "train_env_steps": summary["env_steps"],
+    out = {**costs, "machine": machine, "run": str(run_dir),
+           "train_env_steps": summary["env_steps"],
            "train_wall_s": round(summary["train_wall_s"], 1),
            "train_within_3600s": summary["train_wall_s"] <= 3600.0,
            "success_rate": round(res["success_rate"], 2), "ci95": round(res["ci95"], 2),
