@@ -69,6 +69,28 @@ def test_resume_continues(tmp_path):
         train(tiny(tmp_path, steps=480, mlp_hidden=16), resume=True, final_eval_episodes=0)
 
 
+def test_resume_supersedes_what_a_killed_run_logged_past_its_checkpoint(tmp_path):
+    """A run killed after its last save had logged steps the resumed run logs again: metrics.csv
+    and the TensorBoard curve hold one row per step, the resumed one (not the killed run's)."""
+    import csv
+
+    from owc_policy.learning.tb import ScalarWriter, read_run_scalars
+    cfg = tiny(tmp_path, steps=160)
+    train(cfg, final_eval_episodes=0)  # checkpoint at 160
+    run = tmp_path / cfg.run_name
+    path = run / "metrics.csv"
+    rows = list(csv.DictReader(path.open()))
+    path.open("a").write(",".join("240" if k == "env_steps" else "-999"
+                                  for k in rows[0]) + "\n")  # the killed run's step 240
+    ScalarWriter(run / "tb").add_scalars(240, {"episodes": -999.0})
+    train(tiny(tmp_path, steps=320), resume=True, final_eval_episodes=0)
+    got = list(csv.DictReader(path.open()))
+    assert [int(r["env_steps"]) for r in got] == [80, 160, 240, 320]
+    assert "-999" not in got[2].values()
+    curve = read_run_scalars(run / "tb")["episodes"]
+    assert [s for s, _ in curve] == [80, 160, 240, 320] and -999.0 not in [v for _, v in curve]
+
+
 def test_cli_train_and_eval(tmp_path, capsys):
     args = ["--steps", "160", "--num-envs", "8", "--learning-starts", "80", "--batch-size",
             "32", "--mlp-hidden", "32", "--fg-hidden", "32", "--conv-filters", "8",

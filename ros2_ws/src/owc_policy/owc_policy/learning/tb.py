@@ -8,7 +8,13 @@ what ``torch.utils.tensorboard.SummaryWriter.add_scalar`` writes, encoded by han
     Event   { double wall_time = 1; int64 step = 2; string file_version = 3; Summary summary = 5; }
     Summary { repeated Value value = 1; }   Value { string tag = 1; float simple_value = 2; }
 
-``read_scalars`` parses such a file back (CRCs checked), for the tests.
+A resumed run opens a new file that starts with ``SessionLog { status: START }`` at the
+checkpoint's step (Event field 7, as ``SummaryWriter(purge_step=...)`` writes it): TensorBoard
+then drops the earlier files' events at or after that step, which a killed run had logged past
+its last checkpoint and the resumed run logs again.
+
+``read_scalars`` parses one such file back (CRCs checked); ``read_run_scalars`` reads a log
+directory's files in order with TensorBoard's purge, for the tests.
 """
 from __future__ import annotations
 
@@ -17,7 +23,7 @@ import socket
 import struct
 import time
 from pathlib import Path
-from typing import Dict, Iterator, List, Tuple, Union
+from typing import Dict, Iterator, List, Optional, Tuple, Union
 
 _POLY = 0x82F63B78  # CRC-32C (Castagnoli), reflected
 _TABLE = []
@@ -56,12 +62,18 @@ def _field(num: int, wire: int, payload: bytes) -> bytes:
     return key + (_varint(len(payload)) + payload if wire == 2 else payload)
 
 
-def _event(step: int, wall_time: float, summary: bytes = b"", version: str = "") -> bytes:
+_SESSION_START = _field(1, 0, _varint(1))  # SessionLog { status: START }
+
+
+def _event(step: int, wall_time: float, summary: bytes = b"", version: str = "",
+           session_log: bytes = b"") -> bytes:
     msg = _field(1, 1, struct.pack("<d", wall_time)) + _field(2, 0, _varint(step))
     if version:
         msg += _field(3, 2, version.encode())
     if summary:
         msg += _field(5, 2, summary)
+    if session_log:
+        msg += _field(7, 2, session_log)
     return msg
 
 
@@ -71,15 +83,24 @@ def _record(payload: bytes) -> bytes:
 
 
 class ScalarWriter:
-    """Append scalars to ``<log_dir>/events.out.tfevents.<time>.<host>`` (flushed each call)."""
+    """Append scalars to ``<log_dir>/events.out.tfevents.<time>.<host>`` (flushed each call).
+    ``purge_step``: the step a resumed run restarts from; events of earlier files at or after
+    it are superseded (a SessionLog START at that step).
+    """
 
-    def __init__(self, log_dir: Union[str, Path]) -> None:
+    def __init__(self, log_dir: Union[str, Path], purge_step: Optional[int] = None) -> None:
         self.dir = Path(log_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         now = time.time()
-        self.path = self.dir / f"events.out.tfevents.{int(now)}.{socket.gethostname()}"
+        name = f"events.out.tfevents.{int(now)}.{socket.gethostname()}"
+        while (self.dir / name).exists():  # a resume in the same second: keep both files
+            now += 1.0
+            name = f"events.out.tfevents.{int(now)}.{socket.gethostname()}"
+        self.path = self.dir / name
         self._fh = open(self.path, "ab")
         self._fh.write(_record(_event(0, now, version="brain.Event:2")))
+        if purge_step is not None:
+            self._fh.write(_record(_event(int(purge_step), now, session_log=_SESSION_START)))
         self._fh.flush()
 
     def add_scalars(self, step: int, values: Dict[str, float]) -> None:
@@ -125,10 +146,15 @@ def _fields(buf: bytes) -> Iterator[Tuple[int, int, object]]:
         yield num, wire, val
 
 
-def read_scalars(path: Union[str, Path]) -> Dict[str, List[Tuple[int, float]]]:
-    """tag -> [(step, value)] of an event file; raises ValueError on a CRC mismatch."""
+def read_scalars(path: Union[str, Path],
+                 out: Optional[Dict[str, List[Tuple[int, float]]]] = None
+                 ) -> Dict[str, List[Tuple[int, float]]]:
+    """tag -> [(step, value)] of an event file, added to ``out`` if given; a SessionLog START
+    at step s first drops every value at step >= s (TensorBoard's purge of a restart). Raises
+    ValueError on a CRC mismatch.
+    """
     data = Path(path).read_bytes()
-    out: Dict[str, List[Tuple[int, float]]] = {}
+    out = {} if out is None else out
     i = 0
     while i < len(data):
         head = data[i:i + 8]
@@ -143,6 +169,9 @@ def read_scalars(path: Union[str, Path]) -> Dict[str, List[Tuple[int, float]]]:
         for num, _, val in _fields(payload):
             if num == 2:
                 step = val
+            elif num == 7 and (1, 0, 1) in _fields(val):  # SessionLog START: purge
+                for tag in out:
+                    out[tag] = [(s, x) for s, x in out[tag] if s < step]
             elif num == 5:
                 for _, _, value in _fields(val):
                     tag, x = "", float("nan")
@@ -152,4 +181,16 @@ def read_scalars(path: Union[str, Path]) -> Dict[str, List[Tuple[int, float]]]:
                         elif vn == 2:
                             (x,) = struct.unpack("<f", vv)
                     out.setdefault(tag, []).append((step, x))
+    return out
+
+
+def read_run_scalars(log_dir: Union[str, Path]) -> Dict[str, List[Tuple[int, float]]]:
+    """tag -> [(step, value)] of every event file of ``log_dir`` in the order they were
+    written (name = creation time), each restart's purge applied, as TensorBoard shows them.
+    """
+    files = sorted(Path(log_dir).glob("events.out.tfevents.*"),
+                   key=lambda p: (int(p.name.split(".")[3]), p.name))
+    out: Dict[str, List[Tuple[int, float]]] = {}
+    for f in files:
+        read_scalars(f, out)
     return out

@@ -50,6 +50,23 @@ def log_columns(cfg: TrainConfig, n_teams: int) -> List[str]:
     return cols
 
 
+def drop_rows_after(csv_path: Path, env_steps: int) -> int:
+    """Rewrite metrics.csv without its rows past ``env_steps`` (the checkpoint a resume starts
+    from): a killed run logged them after its last save and the resumed run logs those steps
+    again, so the curve would hold two rows per step. Returns the number of rows dropped.
+    """
+    with open(csv_path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows or "env_steps" not in rows[0]:
+        raise ValueError(f"{csv_path}: no env_steps column; move the file away to resume")
+    col = rows[0].index("env_steps")
+    keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[col])) <= env_steps]
+    if len(keep) < len(rows):
+        with open(csv_path, "w", newline="") as fh:
+            csv.writer(fh).writerows(keep)
+    return len(rows) - len(keep)
+
+
 def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 1000) -> Dict:
     from owc_sim.core import make_env
     torch.set_num_threads(1)  # one core per run; see also env.parallel below
@@ -83,12 +100,17 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
         cfg.learning_starts = env_steps + min(cfg.learning_starts, 4 * cfg.batch_size)
     cols = log_columns(cfg, len(policy.teams))
     csv_path = run_dir / "metrics.csv"
-    new_file = not (resume and csv_path.exists())
+    resumed = resume and env_steps > 0
+    new_file = not (resumed and csv_path.exists())
+    if not new_file:
+        drop_rows_after(csv_path, env_steps)
     fh = open(csv_path, "w" if new_file else "a", newline="")
     writer = csv.DictWriter(fh, fieldnames=cols)
     if new_file:
         writer.writeheader()
-    tb = ScalarWriter(run_dir / "tb")  # the same rows as TensorBoard scalars
+    # the same rows as TensorBoard scalars; a resume supersedes what was logged past the
+    # checkpoint, as it does in metrics.csv
+    tb = ScalarWriter(run_dir / "tb", purge_step=env_steps + 1 if resumed else None)
     (run_dir / "config.json").write_text(json.dumps(json.loads(cfg.to_json()), indent=2))
 
     def progress() -> dict:
