@@ -211,8 +211,10 @@ class TrainConfig(World):
     (all covered 60 %), 86.5 % (89.6 with ``vc_score belief``) with ``vc_memory`` 3 too;
     seed 1 of that: 81.5 % (86.7 belief); none base 84.9 %. At OWC with ``vc_memory`` 3
     (seed 0) it neither helps nor loses: 86.6 / 89.2 % map / belief against 86.1 / 89.8
-    with ``matching``. Not the default yet (Full not run; paper_grid.py --recipe km3 runs
-    the cells). ``pursuit``
+    with ``matching``. Not the default (decided on paper_grid.py --recipe km3's cells):
+    with ``vc_memory`` 3 it gives OWC 84.2 / 88.2 % (2 seeds) and Full 85.4 / 89.9 (seed 0)
+    against 85.1 / 87.0 and 85.8 / 89.1 for this default over 3 seeds, level within the
+    seed spread; it pays only without comm, where the shipped none_vc uses it. ``pursuit``
     (predator_prey only; ours): the good agents' label is whether a ``g_probe`` step along
     the direction taken brings the predator closer to the prey by more than ``g_probe``
     cos(``g_cone_deg``), i.e. it faces within the cone of the way to the prey; the prey keeps
