@@ -11,7 +11,7 @@ from owc_policy.learning.config import TrainConfig
 from owc_policy.learning.evaluate import evaluate
 from owc_policy.learning.evaluate import main as eval_main
 from owc_policy.learning.train import main as train_main
-from owc_policy.learning.train import train
+from owc_policy.learning.train import ResumeError, train
 
 TINY = dict(mlp_hidden=32, fg_hidden=32, lstm_hidden=32, conv_filters=8, num_envs=8,
             steps=320, learning_starts=80, batch_size=32, fg_batch_size=32, ppo_minibatch=64,
@@ -80,8 +80,8 @@ def test_resume_supersedes_what_a_killed_run_logged_past_its_checkpoint(tmp_path
     run = tmp_path / cfg.run_name
     path = run / "metrics.csv"
     rows = list(csv.DictReader(path.open()))
-    path.open("a").write(",".join("240" if k == "env_steps" else "-999"
-                                  for k in rows[0]) + "\n")  # the killed run's step 240
+    with path.open("a") as fh:  # the killed run's step 240, and a row the kill cut short
+        fh.write(",".join("240" if k == "env_steps" else "-999" for k in rows[0]) + "\n240,3")
     ScalarWriter(run / "tb").add_scalars(240, {"episodes": -999.0})
     train(tiny(tmp_path, steps=320), resume=True, final_eval_episodes=0)
     got = list(csv.DictReader(path.open()))
@@ -89,6 +89,9 @@ def test_resume_supersedes_what_a_killed_run_logged_past_its_checkpoint(tmp_path
     assert "-999" not in got[2].values()
     curve = read_run_scalars(run / "tb")["episodes"]
     assert [s for s, _ in curve] == [80, 160, 240, 320] and -999.0 not in [v for _, v in curve]
+    path.write_text("no header\n")
+    with pytest.raises(ResumeError, match="no env_steps header"):  # the CLI: train: error: ...
+        train(tiny(tmp_path, steps=480), resume=True, final_eval_episodes=0)
 
 
 def test_cli_train_and_eval(tmp_path, capsys):

@@ -50,17 +50,30 @@ def log_columns(cfg: TrainConfig, n_teams: int) -> List[str]:
     return cols
 
 
+class ResumeError(ValueError):
+    """A run directory that --resume cannot continue (its metrics.csv has no header)."""
+
+
+def _step_of(row: List[str], n_cols: int, col: int) -> Optional[int]:
+    try:
+        return int(float(row[col])) if len(row) == n_cols else None
+    except ValueError:
+        return None
+
+
 def drop_rows_after(csv_path: Path, env_steps: int) -> int:
     """Rewrite metrics.csv without its rows past ``env_steps`` (the checkpoint a resume starts
     from): a killed run logged them after its last save and the resumed run logs those steps
-    again, so the curve would hold two rows per step. Returns the number of rows dropped.
+    again, so the curve would hold two rows per step. A row cut short by the kill goes too.
+    Returns the number of rows dropped.
     """
     with open(csv_path, newline="") as fh:
         rows = list(csv.reader(fh))
     if not rows or "env_steps" not in rows[0]:
-        raise ValueError(f"{csv_path}: no env_steps column; move the file away to resume")
-    col = rows[0].index("env_steps")
-    keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[col])) <= env_steps]
+        raise ResumeError(f"{csv_path}: no env_steps header; move the file away to resume")
+    n, col = len(rows[0]), rows[0].index("env_steps")
+    steps = [_step_of(r, n, col) for r in rows[1:]]
+    keep = [rows[0]] + [r for r, k in zip(rows[1:], steps) if k is not None and k <= env_steps]
     if len(keep) < len(rows):
         with open(csv_path, "w", newline="") as fh:
             csv.writer(fh).writerows(keep)
@@ -252,7 +265,7 @@ def main(argv: Optional[List[str]] = None) -> Dict:
     except ValueError as e:
         fail("train", str(e))
     # a bad --resume checkpoint, an unwritable --runs-dir
-    with user_errors("train", ckpt.CheckpointError):
+    with user_errors("train", ckpt.CheckpointError, ResumeError):
         summary = train(cfg, resume=ns.resume, final_eval_episodes=ns.final_eval_episodes)
     print(json.dumps(summary, sort_keys=True))
     return summary
