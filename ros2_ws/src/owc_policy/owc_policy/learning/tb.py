@@ -8,10 +8,10 @@ what ``torch.utils.tensorboard.SummaryWriter.add_scalar`` writes, encoded by han
     Event   { double wall_time = 1; int64 step = 2; string file_version = 3; Summary summary = 5; }
     Summary { repeated Value value = 1; }   Value { string tag = 1; float simple_value = 2; }
 
-A resumed run opens a new file that starts with ``SessionLog { status: START }`` at the
-checkpoint's step (Event field 7, as ``SummaryWriter(purge_step=...)`` writes it): TensorBoard
-then drops the earlier files' events at or after that step, which a killed run had logged past
-its last checkpoint and the resumed run logs again.
+A resumed run opens a new file that starts with ``SessionLog { status: START }`` at the step
+after its checkpoint's (Event field 7, as ``SummaryWriter(purge_step=...)`` writes it):
+TensorBoard then drops the earlier files' events at or after that step, which a killed run
+had logged past its last checkpoint and the resumed run logs again.
 
 ``read_scalars`` parses one such file back (CRCs checked); ``read_run_scalars`` reads a log
 directory's files in order with TensorBoard's purge, for the tests.
