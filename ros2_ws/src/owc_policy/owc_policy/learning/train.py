@@ -9,9 +9,9 @@ TensorBoard scalars in tb/, ``tensorboard --logdir runs``), checkpoint/
 at the end), summary.json (final figures of a 1000-episode evaluation unless
 ``--final-eval-episodes 0``). ``--resume`` continues runs/<name>/checkpoint (weights,
 targets, optimisers, counters, RNG states; the replay buffer is not saved -- it refills for
-min(``learning_starts``, 4 x ``batch_size``) env steps before updates resume); what a killed run logged past that
-checkpoint is dropped from metrics.csv and purged from the TensorBoard curve, since the
-resumed run logs those steps again.
+min(``learning_starts``, 4 x ``batch_size``) env steps before updates resume); what a killed
+run logged past that checkpoint is dropped from metrics.csv and purged from the TensorBoard
+curve, since the resumed run logs those steps again.
 
 "Steps" = env transitions summed over the batch of envs (see config.py).
 """
