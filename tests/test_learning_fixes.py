@@ -188,6 +188,18 @@ def test_bad_optimisation_settings_are_refused():
             TrainConfig(**kw)
 
 
+@pytest.mark.parametrize("kw,flag", [({"save_every": 0}, "--save-every"),
+                                     ({"log_every": 0}, "--log-every"),
+                                     ({"eval_every": -1}, "--eval-every"),
+                                     ({"eval_every": 2.5}, "--eval-every")])
+def test_bad_logging_intervals_are_refused_at_start(kw, flag):
+    """A zero save/log interval used to pass the config and crash train() with a
+    ZeroDivisionError after the env was built; eval_every=0 (no evaluation) stays allowed."""
+    with pytest.raises(ValueError, match=flag):
+        TrainConfig(**kw)
+    assert TrainConfig(eval_every=0).eval_every == 0
+
+
 def test_scripted_reference_policy_covers_most_landmarks():
     """The observation-only scripted row: far above random actions, with consistent metrics
     (0.2 m >= 0.1 m; reached at any step >= covered at step 20; all covered <= covered)."""

@@ -340,7 +340,8 @@ class TrainConfig(World):
     log_every: int = 5_000
     """Env steps between CSV log rows."""
     save_every: int = 10_000
-    """Env steps between checkpoints (and one at the end)."""
+    """Env steps between checkpoints (and one at the end); >= 1 (a value above ``steps``
+    saves only the final one)."""
     runs_dir: str = "runs"
     """Parent directory of run directories."""
     device: str = "cpu"
@@ -361,10 +362,14 @@ class TrainConfig(World):
                 raise ValueError(f"--{name.replace('_', '-')}={getattr(self, name)!r}: allowed "
                                  f"{', '.join(allowed)}")
         for name in ("steps", "num_envs", "batch_size", "update_every", "policy_delay",
-                     "buffer_size", "n_step", "vc_memory"):
+                     "buffer_size", "n_step", "vc_memory", "log_every", "save_every"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be an integer >= 1")
+        if not isinstance(self.eval_every, int) or isinstance(self.eval_every, bool) \
+                or self.eval_every < 0:
+            raise ValueError(f"--eval-every={self.eval_every!r}: must be an integer >= 0 "
+                             "(0 = no evaluation during training)")
         for name in ("gamma", "tau", "lr_actor", "lr_critic", "lr_fg", "lr_final_frac",
                      "expl_noise", "expl_noise_final", "target_noise", "target_noise_clip",
                      "action_penalty", "vc_random_prob", "vc_random_prob_final"):
