@@ -625,24 +625,29 @@ def test_cli_none_unsets_an_optional_field_and_refuses_other_words(capsys):
     assert e.value.code == 2 and "--g-cone-deg" in capsys.readouterr().err
 
 
-def _pursuit_labels(facing: float, g_label: str = "pursuit"):
-    """predator_prey, every agent standing still (s = 0): predator 0 at the origin facing
-    ``facing`` rad, the prey 0.5 m along +x, the others and the obstacles far away. Returns
-    (gain [A], known [A], the labels y [A] of learner.fg with each team's threshold)."""
+def _pursuit_labels(facing: float, g_label: str = "pursuit", task: str = "predator_prey",
+                    agents=((0.0, 0.0), (-0.8, 0.8), (-0.8, -0.8), (0.5, 0.0)),
+                    landmarks=None):
+    """Every agent standing still (s = 0), agent 0 facing ``facing`` rad. predator_prey by
+    default: predator 0 at the origin, the prey 0.5 m along +x, the others and the obstacles
+    far away. Returns (gain [A], known [A], the labels y [A] of learner.fg with each team's
+    threshold)."""
     from owc_policy.learning.evaluate import env_config
-    cfg = TrainConfig(**{**SMALL, "num_envs": 1, "task": "predator_prey", "g_label": g_label})
+    cfg = TrainConfig(**{**SMALL, "num_envs": 1, "task": task, "g_label": g_label})
     env = make_env(env_config(cfg, 1, 3))
     spec = EnvSpec.from_env(env)
     pol = Policy(cfg, spec)
     learner = OffPolicyLearner(cfg, spec, pol, torch.Generator().manual_seed(0))
-    agents = [[0.0, 0.0], [-0.8, 0.8], [-0.8, -0.8], [0.5, 0.0]]       # predators, prey
+    agents = [list(p) for p in agents]
     env.reset()
     n_other = env.world.n_entities - env.n_agents
-    obs = env.reset_world_at(0, agent_pos=agents, agent_dir=[facing, 0.0, 0.0, 0.0],
-                             landmark_pos=[[0.9, 0.9 - 0.4 * k] for k in range(n_other)])
+    if landmarks is None:
+        landmarks = [[0.9, 0.9 - 0.4 * k] for k in range(n_other)]
+    obs = env.reset_world_at(0, agent_pos=agents, agent_dir=[facing] + [0.0] * (len(agents) - 1),
+                             landmark_pos=landmarks)
     state = env.state()
     _, fin = pol.act(obs, deterministic=True, return_info=True)
-    act = torch.tensor([[[facing, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]])
+    act = torch.tensor([[[facing, 0.0]] + [[0.0, 0.0]] * (len(agents) - 1)])
     nobs, r, done, _ = env.step(act)
     learner.record(obs, fin, r, torch.zeros_like(r), done, state)
     learner.record(nobs, fin, torch.zeros_like(r), r, done, env.state(), final=True)
@@ -668,3 +673,22 @@ def test_pursuit_label_faces_the_prey_within_the_cone():
     assert not _pursuit_labels(0.0, g_label="team")[2][0]     # the sparse catch reward
     with pytest.raises(ValueError, match="pursuit"):
         TrainConfig(g_label="pursuit")                        # simple_spread: not this label
+
+
+def test_guard_label_faces_the_point_between_adversary_and_target():
+    """g_label guard (keep_away): defender 0 at (0, 0.3), the target at the origin, the
+    adversary at (0.6, 0): the guard point is (0.3, 0), 45 deg below +x. Facing it is y = 1;
+    facing the target (-90 deg, the way the team reward's "stay near the target" term
+    points) is 0. The team label gives both directions the same gain; the adversary's column
+    is the team gain."""
+    ka = dict(task="keep_away", agents=((0.0, 0.3), (-0.8, 0.8), (-0.8, -0.8), (0.6, 0.0)),
+              landmarks=[[0.0, 0.0]])
+    gain, known, y = _pursuit_labels(-math.pi / 4, "guard", **ka)
+    assert y[0] and known.all()
+    assert gain[0] == pytest.approx(0.02, abs=1e-4)           # the whole probe step
+    assert gain[3] == pytest.approx(-0.6)     # r - pr: -(adversary to target), pr = 0 here
+    assert not _pursuit_labels(-math.pi / 2, "guard", **ka)[2][0]
+    team_g = _pursuit_labels(-math.pi / 4, "team", **ka)[0][0]  # the shared r - pr: the
+    assert team_g == _pursuit_labels(-math.pi / 2, "team", **ka)[0][0]  # same either way
+    with pytest.raises(ValueError, match="guard"):
+        TrainConfig(g_label="guard", task="predator_prey")

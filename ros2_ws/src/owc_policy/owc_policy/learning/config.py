@@ -24,7 +24,9 @@ from owc_sim.core.config import strict_from_dict
 ALGOS = ("maddpg", "ddpg", "rmaddpg", "marl_trans")
 METHODS = ("vc", "base")
 CRITIC_INPUTS = ("state", "features")
-G_LABELS = ("difference", "team", "matching", "known_matching", "pursuit")
+G_LABELS = ("difference", "team", "matching", "known_matching", "pursuit", "guard")
+# g labels that score a probe step towards a target point, and the one task each is for
+PROBE_TARGET_LABELS = {"pursuit": "predator_prey", "guard": "keep_away"}
 VC_AIMS = ("view", "entity")  # where the search turns (vc.search)
 VC_SCORES = ("map", "belief")  # what g scores per candidate (vc.search)
 
@@ -222,8 +224,12 @@ class TrainConfig(World):
     ``team`` r^{t+1} - r^t > delta_r is 1 only on the step a catch starts and g learns no
     direction. Measured (200K steps, seed 0, 10K episodes, results/README.md): capture with
     vc 47.2 % OWC / 67.0 % Full with ``team``, 66.0 / 86.5 % with ``pursuit``, against
-    80.7 / 73.0 % with base. keep_away and predator_prey with
-    ``difference`` or ``matching`` use ``team``. Training-time only; acting is unchanged."""
+    80.7 / 73.0 % with base. ``guard`` (keep_away only; ours): the same probe towards the
+    midpoint between the adversary and the target (a defender there blocks the adversary's
+    straight way in); with ``team`` the good team's vc lost to base at Full and OWC
+    (14.9 / 13.2 % defended against 20.2 / 21.0, 200K steps, seed 0). keep_away and
+    predator_prey with ``difference`` or ``matching`` use ``team``. Training-time only;
+    acting is unchanged."""
     vc_random_prob: float = 0.3
     """Ours: during training theta is a uniformly random candidate with this probability, else
     the f/g search result (Algorithm 2). Random directions give f and g data about every angle;
@@ -254,12 +260,14 @@ class TrainConfig(World):
     400K (OWC, seed 0), where the view-only g had 76.0 %. False = one g score per distinct
     predicted view (Algorithm 2 as written; checkpoints before 2026-12-21)."""
     g_probe: float = 0.02
-    """m: the probe step of ``g_label = "matching"`` (small: the label is the sign of a
-    directional derivative, so it does not depend on the step length the actor chose)."""
+    """m: the probe step of the probe labels (matching, known_matching, pursuit, guard;
+    small: the label is the sign of a directional derivative, so it does not depend on the
+    step length the actor chose)."""
     g_cone_deg: Optional[float] = 30.0
-    """deg, ``g_label = "matching"`` only: y = 1 iff the probe lowers the assignment cost by more
-    than ``g_probe`` cos(cone), i.e. the direction taken is within this cone of the way to the
-    agent's landmark in the best assignment (the cost's gradient in the agent's position is
+    """deg, the probe labels only: y = 1 iff the probe lowers the assignment cost (pursuit /
+    guard: the distance to the target point) by more than ``g_probe`` cos(cone), i.e. the
+    direction taken is within this cone of the way to the agent's landmark in the best
+    assignment or to the target point (the cost's gradient in the agent's position is
     the unit vector to that landmark). None (``--g-cone-deg none``) = eq. 5's ``delta_r``,
     which with a 2 cm probe labels a whole half-plane of directions (within 87 deg) 1: g then
     cannot prefer a view with the landmark ahead to one with it at the edge. Measured (OWC +
@@ -382,9 +390,11 @@ class TrainConfig(World):
         if self.vc_memory > 1 and self.f_theta_input:
             raise ValueError(f"--vc-memory={self.vc_memory}: f_theta_input turns the newest "
                              "scan bearings per candidate and reads no memory; use one of them")
-        if self.g_label == "pursuit" and self.task != "predator_prey":
-            raise ValueError(f"--g-label=pursuit is the predator_prey label (the way to the "
-                             f"prey), not for --task={self.task}; use matching or team")
+        label_task = PROBE_TARGET_LABELS.get(self.g_label, self.task)
+        if label_task != self.task:
+            raise ValueError(f"--g-label={self.g_label} is the {label_task} label (a probe "
+                             f"towards its target point), not for --task={self.task}; use "
+                             "matching or team")
         if self.g_label == "known_matching" and self.task != "simple_spread":
             raise ValueError(f"--g-label=known_matching assigns agents to landmarks "
                              f"(simple_spread), not for --task={self.task}; use team")

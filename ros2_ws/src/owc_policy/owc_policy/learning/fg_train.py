@@ -16,7 +16,7 @@ from torch import nn
 from owc_sim.core.env import state_positions, state_view_dirs
 from owc_sim.core.scenarios import SimpleSpread
 
-from .config import TrainConfig
+from .config import PROBE_TARGET_LABELS, TrainConfig
 from .features import EnvSpec, obs_vectors, with_memory
 from .policy import Policy
 from .replay import ReplayBuffer
@@ -157,12 +157,13 @@ class FGTrainer:
     def label_threshold(self, team: int = 0) -> float:
         """What g's label of team ``team`` (0 good, 1 adversary) compares the gain with:
         eq. 5's delta_r, or with a probe label (matching on simple_spread, pursuit for the
-        predators) and ``g_cone_deg`` the probe's cost drop at the cone's edge.
+        predators, guard for keep_away's good team) and ``g_cone_deg`` the probe's cost drop
+        at the cone's edge.
         """
         cfg = self.cfg
         probe = (cfg.g_label in ("matching", "known_matching") and
                  cfg.task == "simple_spread") or \
-            (cfg.g_label == "pursuit" and team == 0)
+            (cfg.g_label in PROBE_TARGET_LABELS and team == 0)
         if probe and cfg.g_cone_deg is not None:
             return cfg.g_probe * math.cos(math.radians(cfg.g_cone_deg))
         return cfg.delta_r
@@ -178,8 +179,8 @@ class FGTrainer:
         ``o`` / ``o2`` are the sampled rows' and their next rows' observations (buf.obs),
         already read by update, so known_matching does not read the replay again.
         """
-        if self.cfg.g_label == "pursuit":
-            return self.pursuit_gain(buf, row, env, nrow, r - pr)
+        if self.cfg.g_label in PROBE_TARGET_LABELS:
+            return self.target_gain(buf, row, env, nrow, r - pr)
         if self.cfg.g_label == "team" or self.cfg.task != "simple_spread":
             gain = r - pr
             return gain, torch.isfinite(gain)
@@ -208,20 +209,26 @@ class FGTrainer:
         gain = r_new[:, None] - r_cf
         return gain, torch.ones_like(gain, dtype=torch.bool)
 
-    def pursuit_gain(self, buf: ReplayBuffer, row, env, nrow, team_gain):
-        """g_label "pursuit" (predator_prey): (gain [N, A] m, known [N, A] bool). A good
-        agent's gain is how much a g_probe step from its old position along the direction
-        taken (its view direction after the step) shortens its distance to the prey's new
-        position; the prey's column is the team gain r^{t+1} - r^t.
+    def target_gain(self, buf: ReplayBuffer, row, env, nrow, team_gain):
+        """g_label "pursuit" (predator_prey) or "guard" (keep_away): (gain [N, A] m, known
+        [N, A] bool). A good agent's gain is how much a g_probe step from its old position
+        along the direction taken (its view direction after the step) shortens its distance
+        to a target point at the step's end: the prey (pursuit), or the midpoint between the
+        adversary and the target landmark (guard: the place on the adversary's straight way
+        in where a defender blocks it). The adversary's column is the team gain
+        r^{t+1} - r^t.
         """
         a, e = self.spec.n_agents, self.spec.n_entities
-        prey = self.spec.is_adversary.index(True)
+        adv = self.spec.is_adversary.index(True)
         old = state_positions(buf.get("state", row, env), e)[:, :a]     # [N, A, 2] m
         nstate = buf.get("state", nrow, env)
-        target = state_positions(nstate, e)[:, prey:prey + 1]            # [N, 1, 2] m
+        pos2 = state_positions(nstate, e)                               # [N, E, 2] m
+        target = pos2[:, adv:adv + 1]                                   # [N, 1, 2] m
+        if self.cfg.g_label == "guard":
+            target = 0.5 * (target + pos2[:, a:a + 1])  # keep_away: entity a is the target
         vd = state_view_dirs(nstate, e)                                # [N, A, 2] cos, sin
         gain = (old - target).norm(dim=-1) - \
             (old + self.cfg.g_probe * vd - target).norm(dim=-1)
         known = torch.ones_like(gain, dtype=torch.bool)
-        gain[:, prey], known[:, prey] = team_gain[:, prey], torch.isfinite(team_gain[:, prey])
+        gain[:, adv], known[:, adv] = team_gain[:, adv], torch.isfinite(team_gain[:, adv])
         return gain, known
