@@ -119,7 +119,13 @@ def test_realtime_killed_policy(ros_context, checkpoint, tmp_path):
         print(f"\nrealtime: SIGKILL policy1: reported stopped after {lat:.3f} s, last turn "
               f"{max(last_turn, 0.0):.3f} s after the kill, longest /episode gap "
               f"{freeze:.3f} s")
-        assert lat <= GOAL_S and freeze <= GOAL_S and last_turn <= GOAL_S
+        # on a miss: the /episode gaps around the kill and the sim's log, to tell a sim that
+        # stalled from a test process that was not scheduled (it passed 3 of 3 beside two
+        # trainings; one miss in a full suite run had a 2.29 s gap)
+        gaps = [round(b - a, 3) for a, b in zip(w.arrivals, w.arrivals[1:])
+                if b >= t_kill - 2.0]
+        assert lat <= GOAL_S and freeze <= GOAL_S and last_turn <= GOAL_S, \
+            (lat, freeze, last_turn, gaps, procs["sim"].output()[-3000:])
         assert [x for x in w.turns[0] if x > t_kill + 1.0], w.turns   # robot 0 goes on
     finally:
         bad = stop_all(procs)
