@@ -226,8 +226,10 @@ class TrainConfig(World):
     vc 47.2 % OWC / 67.0 % Full with ``team``, 66.0 / 86.5 % with ``pursuit``, against
     80.7 / 73.0 % with base. ``guard`` (keep_away only; ours): the same probe towards the
     midpoint between the adversary and the target (a defender there blocks the adversary's
-    straight way in); with ``team`` the good team's vc lost to base at Full and OWC
-    (14.9 / 13.2 % defended against 20.2 / 21.0, 200K steps, seed 0). keep_away and
+    straight way in). Measured (200K steps, seed 0, 10K episodes; results/fig6_guard.md): no
+    gain, 14.1 / 13.3 % defended at Full / OWC against 14.9 / 13.2 with ``team`` and 20.2 /
+    21.0 with base; its curve led early (OWC 31.4 % at 80K, team 19.2) and then fell as the
+    adversary's vc learned, as every keep_away cell's does. keep_away and
     predator_prey with ``difference`` or ``matching`` use ``team``. Training-time only;
     acting is unchanged."""
     vc_random_prob: float = 0.3
