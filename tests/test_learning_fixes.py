@@ -625,9 +625,9 @@ def test_cli_none_unsets_an_optional_field_and_refuses_other_words(capsys):
     assert e.value.code == 2 and "--g-cone-deg" in capsys.readouterr().err
 
 
-def _pursuit_labels(facing: float, g_label: str = "pursuit", task: str = "predator_prey",
-                    agents=((0.0, 0.0), (-0.8, 0.8), (-0.8, -0.8), (0.5, 0.0)),
-                    landmarks=None):
+def _probe_labels(facing: float, g_label: str = "pursuit", task: str = "predator_prey",
+                  agents=((0.0, 0.0), (-0.8, 0.8), (-0.8, -0.8), (0.5, 0.0)),
+                  landmarks=None):
     """Every agent standing still (s = 0), agent 0 facing ``facing`` rad. predator_prey by
     default: predator 0 at the origin, the prey 0.5 m along +x, the others and the obstacles
     far away. Returns (gain [A], known [A], the labels y [A] of learner.fg with each team's
@@ -664,13 +664,13 @@ def test_pursuit_label_faces_the_prey_within_the_cone():
     """g_label pursuit: a predator facing the prey (0 deg) gets y = 1 although no catch
     happened (the team label's r^{t+1} - r^t is 0: y = 0), 45 deg off it gets 0 with the
     30 deg cone, facing away 0; the prey's column stays the team gain."""
-    gain, known, y = _pursuit_labels(0.0)
+    gain, known, y = _probe_labels(0.0)
     assert y[0] and known.all()
     assert gain[0] == pytest.approx(0.02, abs=1e-4)           # the whole probe step
     assert gain[3] == 0.0 and not y[3]                        # the prey: r - pr of no catch
-    assert not _pursuit_labels(math.radians(45))[2][0]
-    assert not _pursuit_labels(math.pi)[2][0]
-    assert not _pursuit_labels(0.0, g_label="team")[2][0]     # the sparse catch reward
+    assert not _probe_labels(math.radians(45))[2][0]
+    assert not _probe_labels(math.pi)[2][0]
+    assert not _probe_labels(0.0, g_label="team")[2][0]     # the sparse catch reward
     with pytest.raises(ValueError, match="pursuit"):
         TrainConfig(g_label="pursuit")                        # simple_spread: not this label
 
@@ -683,12 +683,12 @@ def test_guard_label_faces_the_point_between_adversary_and_target():
     is the team gain."""
     ka = dict(task="keep_away", agents=((0.0, 0.3), (-0.8, 0.8), (-0.8, -0.8), (0.6, 0.0)),
               landmarks=[[0.0, 0.0]])
-    gain, known, y = _pursuit_labels(-math.pi / 4, "guard", **ka)
+    gain, known, y = _probe_labels(-math.pi / 4, "guard", **ka)
     assert y[0] and known.all()
     assert gain[0] == pytest.approx(0.02, abs=1e-4)           # the whole probe step
     assert gain[3] == pytest.approx(-0.6)     # r - pr: -(adversary to target), pr = 0 here
-    assert not _pursuit_labels(-math.pi / 2, "guard", **ka)[2][0]
-    team_g = _pursuit_labels(-math.pi / 4, "team", **ka)[0][0]  # the shared r - pr: the
-    assert team_g == _pursuit_labels(-math.pi / 2, "team", **ka)[0][0]  # same either way
+    assert not _probe_labels(-math.pi / 2, "guard", **ka)[2][0]
+    team_g = _probe_labels(-math.pi / 4, "team", **ka)[0][0]  # the shared r - pr: the
+    assert team_g == _probe_labels(-math.pi / 2, "team", **ka)[0][0]  # same either way
     with pytest.raises(ValueError, match="guard"):
         TrainConfig(g_label="guard", task="predator_prey")

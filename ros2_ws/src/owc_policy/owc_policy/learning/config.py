@@ -25,8 +25,12 @@ ALGOS = ("maddpg", "ddpg", "rmaddpg", "marl_trans")
 METHODS = ("vc", "base")
 CRITIC_INPUTS = ("state", "features")
 G_LABELS = ("difference", "team", "matching", "known_matching", "pursuit", "guard")
-# g labels that score a probe step towards a target point, and the one task each is for
-PROBE_TARGET_LABELS = {"pursuit": "predator_prey", "guard": "keep_away"}
+# g labels made for one task (what each needs of it), refused on any other
+LABEL_TASKS = {"known_matching": ("simple_spread", "assigns agents to landmarks"),
+               "pursuit": ("predator_prey", "probes the way to the prey"),
+               "guard": ("keep_away", "probes the way between the adversary and the target")}
+# of those, the ones that score a probe step towards a target point (fg_train.target_gain)
+PROBE_TARGET_LABELS = ("pursuit", "guard")
 VC_AIMS = ("view", "entity")  # where the search turns (vc.search)
 VC_SCORES = ("map", "belief")  # what g scores per candidate (vc.search)
 
@@ -372,14 +376,11 @@ class TrainConfig(World):
                 raise ValueError(f"--{name.replace('_', '-')}={getattr(self, name)!r}: allowed "
                                  f"{', '.join(allowed)}")
         for name in ("steps", "num_envs", "batch_size", "update_every", "policy_delay",
-                     "buffer_size", "n_step", "vc_memory", "log_every", "save_every"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be an integer >= 1")
-        if not isinstance(self.eval_every, int) or isinstance(self.eval_every, bool) \
-                or self.eval_every < 0:
-            raise ValueError(f"--eval-every={self.eval_every!r}: must be an integer >= 0 "
-                             "(0 = no evaluation during training)")
+                     "buffer_size", "n_step", "vc_memory", "log_every", "save_every",
+                     "eval_every"):
+            v, low = getattr(self, name), 0 if name == "eval_every" else 1  # 0: no evaluation
+            if not isinstance(v, int) or isinstance(v, bool) or v < low:
+                raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be an integer >= {low}")
         for name in ("gamma", "tau", "lr_actor", "lr_critic", "lr_fg", "lr_final_frac",
                      "expl_noise", "expl_noise_final", "target_noise", "target_noise_clip",
                      "action_penalty", "vc_random_prob", "vc_random_prob_final"):
@@ -392,14 +393,10 @@ class TrainConfig(World):
         if self.vc_memory > 1 and self.f_theta_input:
             raise ValueError(f"--vc-memory={self.vc_memory}: f_theta_input turns the newest "
                              "scan bearings per candidate and reads no memory; use one of them")
-        label_task = PROBE_TARGET_LABELS.get(self.g_label, self.task)
+        label_task, what = LABEL_TASKS.get(self.g_label, (self.task, ""))
         if label_task != self.task:
-            raise ValueError(f"--g-label={self.g_label} is the {label_task} label (a probe "
-                             f"towards its target point), not for --task={self.task}; use "
-                             "matching or team")
-        if self.g_label == "known_matching" and self.task != "simple_spread":
-            raise ValueError(f"--g-label=known_matching assigns agents to landmarks "
-                             f"(simple_spread), not for --task={self.task}; use team")
+            raise ValueError(f"--g-label={self.g_label} {what} ({label_task}), not for "
+                             f"--task={self.task}; use team")
         if self.g_cone_deg is not None and not (isinstance(self.g_cone_deg, (int, float))
                                                 and 0 < self.g_cone_deg < 90):
             raise ValueError(f"--g-cone-deg={self.g_cone_deg!r}: must be in (0, 90) deg, or "
