@@ -18,11 +18,14 @@ import pytest
 
 from fuzz_helpers import DiagWatch
 from graph_helpers import make_checkpoint, start_graph, stop_all
+from host_watch import HostWatch, steal_s
 from ros_helpers import spin_until
 
 pytestmark = pytest.mark.ros
 QOS = 50
 GOAL_S = 0.5
+HOST_STALL_S = 0.3      # a host not scheduled this long voids a realtime measurement
+HOST_STALL_RETRIES = 2
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +67,9 @@ class Watch:
         around = [a for a in self.arrivals if a >= t_kill - 2.0]
         before = [a for a in around if a < t_kill]
         start = before[-1] if before else t_kill
-        times = [start] + [a for a in around if a >= t_kill]
-        freeze = max(b - a for a, b in zip(times, times[1:])) if len(times) > 1 else seconds
+        # the window's end too: a sim silent from some arrival on is frozen until then
+        times = [start] + [a for a in around if a >= t_kill] + [time.monotonic()]
+        freeze = max(b - a for a, b in zip(times, times[1:]))
         return latency, freeze, t_kill
 
     def normal_gap(self, seconds=2.0):
@@ -106,28 +110,66 @@ def test_lockstep_killed_or_stopped_policy(ros_context, checkpoint, tmp_path):
     assert not bad, bad
 
 
-def test_realtime_killed_policy(ros_context, checkpoint, tmp_path):
-    node = ros_context.create_node("kill_realtime")
-    procs = start_graph(2, checkpoint, tmp_path, sim={"max_steps": 1000}, mode="realtime")
+def _realtime_kill_once(ros_context, checkpoint, log_dir, attempt):
+    """One graph, one SIGKILL of policy1 once the graph runs steadily: (stop latency s,
+    longest /episode gap s, last turn of robot 1 after the kill s, what to show on a miss,
+    whether the host itself stalled meanwhile, robot 0's turns from 1 s after the kill).
+    """
+    node = ros_context.create_node(f"kill_realtime{attempt}")
+    procs = start_graph(2, checkpoint, log_dir, sim={"max_steps": 1000}, mode="realtime")
     try:
-        w = Watch(node, 2)
-        assert spin_until(node, lambda: all(len(w.turns[i]) >= 3 for i in range(2)),
-                          timeout=120.0), procs["sim"].output()[-2000:]
-        lat, freeze, t_kill = w.kill(procs["policy1"], signal.SIGKILL, 1)
-        procs.pop("policy1").wait_exit(5.0)
-        last_turn = max([x for x in w.turns[1]], default=t_kill) - t_kill
-        print(f"\nrealtime: SIGKILL policy1: reported stopped after {lat:.3f} s, last turn "
-              f"{max(last_turn, 0.0):.3f} s after the kill, longest /episode gap "
-              f"{freeze:.3f} s")
-        # on a miss: the /episode gaps around the kill and the sim's log, to tell a sim that
-        # stalled from a test process that was not scheduled (it passed 3 of 3 beside two
-        # trainings; one miss in a full suite run had a 2.29 s gap)
-        gaps = [round(b - a, 3) for a, b in zip(w.arrivals, w.arrivals[1:])
-                if b >= t_kill - 2.0]
-        assert lat <= GOAL_S and freeze <= GOAL_S and last_turn <= GOAL_S, \
-            (lat, freeze, last_turn, gaps, procs["sim"].output()[-3000:])
-        assert [x for x in w.turns[0] if x > t_kill + 1.0], w.turns   # robot 0 goes on
+        with HostWatch() as host:
+            w = Watch(node, 2)
+            assert spin_until(node, lambda: all(len(w.turns[i]) >= 3 for i in range(2)),
+                              timeout=120.0), procs["sim"].output()[-2000:]
+            # kill in steady state: 1 s of /episode at the sim's 10 Hz, so that a stall before
+            # the kill (CI once saw the sim silent 1.7 s before it) is not counted as its cost
+            assert spin_until(node, lambda: _steady(w.arrivals), timeout=30.0), \
+                ("never 1 s of steady /episode", _gaps(w.arrivals, time.monotonic() - 5.0))
+            steal0 = steal_s()
+            lat, freeze, t_kill = w.kill(procs["policy1"], signal.SIGKILL, 1)
+            t_end = time.monotonic()
+            procs.pop("policy1").wait_exit(5.0)
+            last_turn = max([x for x in w.turns[1]], default=t_kill) - t_kill
+            stall, steal = host.longest_stall(t_kill - 1.0, t_end), steal_s() - steal0
+        # on a miss: the /episode gaps around the kill, the host's own stalls and the sim's log,
+        # to tell a sim that stalled from a host that was not scheduled
+        evidence = {"gaps": _gaps(w.arrivals, t_kill - 2.0), "host stall s": round(stall, 3),
+                    "steal s": round(steal, 2), "sim log": procs["sim"].output()[-3000:]}
+        result = (lat, freeze, last_turn, evidence,
+                  stall > HOST_STALL_S or steal > HOST_STALL_S,
+                  [x for x in w.turns[0] if x > t_kill + 1.0])
     finally:
         bad = stop_all(procs)
         node.destroy_node()
     assert not bad, bad
+    return result
+
+
+def _steady(arrivals, window_s=1.0):
+    recent = [a for a in arrivals if a >= time.monotonic() - window_s]
+    return len(recent) >= 8 and max(_gaps(recent, 0.0), default=window_s) <= 0.2
+
+
+def _gaps(arrivals, since):
+    return [round(b - a, 3) for a, b in zip(arrivals, arrivals[1:]) if b >= since]
+
+
+def test_realtime_killed_policy(ros_context, checkpoint, tmp_path):
+    """The goal holds on a live host. A miss while the host itself stalled (its stall or steal
+    time over HOST_STALL_S, seen by host_watch) measured the host, not the code: the kill is
+    repeated on a fresh graph, at most HOST_STALL_RETRIES times, each attempt printed.
+    """
+    for attempt in range(1 + HOST_STALL_RETRIES):
+        lat, freeze, last_turn, evidence, host_stalled, robot0_turns = \
+            _realtime_kill_once(ros_context, checkpoint, tmp_path / f"attempt{attempt}", attempt)
+        print(f"\nrealtime: SIGKILL policy1: reported stopped after {lat:.3f} s, last turn "
+              f"{max(last_turn, 0.0):.3f} s after the kill, longest /episode gap "
+              f"{freeze:.3f} s; host stall {evidence['host stall s']} s, steal "
+              f"{evidence['steal s']} s")
+        missed = not (lat <= GOAL_S and freeze <= GOAL_S and last_turn <= GOAL_S)
+        if not (missed and host_stalled):
+            break
+        print(f"realtime: attempt {attempt} missed while the host stalled; again")
+    assert not missed, (lat, freeze, last_turn, evidence)
+    assert robot0_turns, "robot 0 no longer turns after robot 1's policy died"
