@@ -9,6 +9,10 @@ agent-step:
   (for vc: the quality of the f / g search; for base: of the actor's theta),
 - ``idle_far``: s < 0.02 m while more than 0.1 m from every landmark,
 - ``stay_on``: s < 0.02 m while within 0.05 m of a landmark (inside its disc: out of sight),
+- ``s_on_m`` / ``s_far_m``: the median step length (m) within 0.05 m of a landmark / farther
+  than 0.1 m from every one (a policy that cannot stop keeps s_on_m near s_far_m),
+- ``pinned_full`` / ``pinned_stop`` (learned policies): the share of agent-steps whose
+  actor output for s lies past +1 / below -1 (clipped: full speed S / standing still),
 - the success at step 20 and "reached at any step".
 Last stdout line: one JSON object.
 """
@@ -42,12 +46,24 @@ def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
     policy.reset()
     a = env.n_agents
     n = {"facing": [0, 0], "idle_far": [0, 0], "stay_on": [0, 0]}
-    reached = None
+    learned = hasattr(policy, "teams")          # a trained Policy (the scripted one has no u)
+    if learned:
+        n.update(pinned_full=[0, 0], pinned_stop=[0, 0])
+    s_slot = 0 if cfg.method == "vc" else 1     # u = (s,) for vc, (theta, s) for base
+    reached, s_by_place = None, {"s_on_m": [], "s_far_m": []}
     for _ in range(cfg.max_steps):
         pos = env.world.pos
         d_al = torch.cdist(pos[:, :a], pos[:, a:])                     # [B, A, L] m
         d = d_al.min(-1).values
-        act = policy.act(obs, deterministic=True)
+        if learned:
+            act, info = policy.act(obs, deterministic=True, return_info=True)
+            u_s = info["u"][..., s_slot]                                # [B, A] s pre-clip
+            n["pinned_full"][0] += int((u_s > 1).sum())
+            n["pinned_stop"][0] += int((u_s < -1).sum())
+            n["pinned_full"][1] += u_s.numel()
+            n["pinned_stop"][1] += u_s.numel()
+        else:
+            act = policy.act(obs, deterministic=True)
         vec = pos[:, None, a:] - pos[:, :a, None]                       # [B, A, L, 2]
         err = torch.remainder(torch.atan2(vec[..., 1], vec[..., 0]) - act[..., 0, None]
                               + math.pi, 2 * math.pi) - math.pi
@@ -59,10 +75,15 @@ def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
                               ("stay_on", on, s < 0.02)):
             n[key][0] += int((sel & hit).sum())
             n[key][1] += int(sel.sum())
+        s_by_place["s_on_m"].append(s[on])
+        s_by_place["s_far_m"].append(s[far])
         obs, _, _, info = env.step(act)
         now = landmark_distances(env) < env.cfg.cover_threshold
         reached = now if reached is None else reached | now
     out = {k: round(100 * v[0] / max(v[1], 1), 1) for k, v in n.items()}
+    for key, parts in s_by_place.items():
+        values = torch.cat(parts)
+        out[key] = round(float(values.median()), 4) if len(values) else float("nan")
     out.update(success=round(100 * float(info["success"].mean()), 1),
                reached_any=round(100 * float(reached.float().mean()), 1))
     return out
@@ -93,7 +114,7 @@ def main() -> None:
     machine = machine_info(1)
     out = diagnose(policy, cfg, args.episodes, args.seed)
     for k, v in out.items():
-        print(f"{k:12s} {v:6.1f} %")
+        print(f"{k:12s} {v:6.3f} m" if k.endswith("_m") else f"{k:12s} {v:6.1f} %")
     print(json.dumps({"checkpoint": args.checkpoint or f"scripted/{args.scripted}",
                       "machine": machine, **out},
                      sort_keys=True))
