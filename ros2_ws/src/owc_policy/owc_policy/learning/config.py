@@ -163,6 +163,14 @@ class TrainConfig(World):
     (in [-1, 1] units) in the critic target, clipped to +-``target_noise_clip``."""
     target_noise_clip: float = 0.25
     """Clip of the target policy noise."""
+    explore_clipped: bool = False
+    """Ours (off until measured on more than one cell): the exploration noise and TD3's target
+    smoothing noise are added to the actor's s output *clipped* to [-1, 1], not to the raw
+    output. Raw, an output pinned past +1 (full speed) stays past it with the noise too, so
+    the replay never holds a slower step and the critic never learns that stopping pays:
+    DDPG Full + vc (seed 0) had 99.9 % of its agent-steps pinned at full speed and stopped on
+    no landmark (benchmarks/policy_diagnostics.py). TD3 adds its noise to an action inside
+    its bounds for the same reason."""
     policy_delay: int = 2
     """TD3's delayed actor updates: one actor (and target) update every this many critic
     updates."""
@@ -433,7 +441,7 @@ class TrainConfig(World):
 # trained with (network shapes depend on g_scan_bearings; a resumed run's labels on
 # g_cone_deg).
 ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": False,
-               "vc_score": "map", "vc_memory": 1}
+               "vc_score": "map", "vc_memory": 1, "explore_clipped": False}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them.

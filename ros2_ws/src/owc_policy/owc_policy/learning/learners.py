@@ -34,7 +34,7 @@ from owc_sim.core.env import state_positions
 from .config import TrainConfig
 from .features import EnvSpec, obs_vectors
 from .fg_train import FGTrainer, params_of
-from .policy import Policy, TeamModel, critic_action, history_valid, squash
+from .policy import Policy, TeamModel, clip_s_output, critic_action, history_valid, squash
 from .replay import ReplayBuffer
 
 
@@ -195,10 +195,14 @@ class OffPolicyLearner:
         return torch.autocast(self.policy.device.type, dtype=torch.bfloat16,
                               enabled=self.cfg.amp_bf16)
 
-    def _smooth(self, u: torch.Tensor) -> torch.Tensor:
-        """TD3 target policy smoothing: clipped Gaussian noise on the target's outputs."""
+    def _smooth(self, u: torch.Tensor, method: str) -> torch.Tensor:
+        """TD3 target policy smoothing: clipped Gaussian noise on the target's outputs (on the
+        clipped s output with ``explore_clipped``).
+        """
         if self.cfg.target_noise <= 0:
             return u
+        if self.cfg.explore_clipped:
+            u = clip_s_output(u, method)
         eps = torch.randn(u.shape, generator=self.gen).to(u.device) * self.cfg.target_noise
         return u + eps.clamp(-self.cfg.target_noise_clip, self.cfg.target_noise_clip)
 
@@ -250,7 +254,7 @@ class OffPolicyLearner:
             else bt["th2"][:, sel]
         with self._amp():
             u2 = self._smooth(tt.actor(tt.actor_input(x2[:, sel], th_next,
-                                                      bt["valid2"])).float())
+                                                      bt["valid2"])).float(), team.method)
         tr2, sd2 = squash(u2, team.method, md[sel], th_next)  # no grad here
         vd2 = bt["vd2"]
         act2 = critic_action(bt["th2"], bt["s2"], md, vd2).clone()

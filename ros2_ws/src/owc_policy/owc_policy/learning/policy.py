@@ -158,6 +158,14 @@ def history_valid(steps: torch.Tensor, history: int) -> torch.Tensor:
     return (steps[:, None] >= history - 1 - j).float()
 
 
+def clip_s_output(u: torch.Tensor, method: str) -> torch.Tensor:
+    """u with its s slot clipped to [-1, 1] (theta's slot of base is periodic: left as is)."""
+    slot = 0 if method == "vc" else 1
+    out = u.clone()
+    out[..., slot] = u[..., slot].clamp(-1, 1)
+    return out
+
+
 def squash(u: torch.Tensor, method: str, max_dist: torch.Tensor,
            theta_rel: Optional[torch.Tensor] = None, straight_through: bool = False
            ) -> Tuple[torch.Tensor, torch.Tensor]:
@@ -398,6 +406,8 @@ class Policy(nn.Module):
             else:
                 u = mean
                 if not deterministic and self.noise_std > 0:
+                    if self.cfg.explore_clipped:        # explore around the s that is used
+                        u = clip_s_output(u, team.method)
                     u = u + self.noise_std * torch.randn(u.shape,
                                                          generator=generator).to(dev)
                 pre = u
