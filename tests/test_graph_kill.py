@@ -79,35 +79,59 @@ class Watch:
         return max((y - x for x, y in zip(a, a[1:])), default=seconds), len(a)
 
 
-def test_lockstep_killed_or_stopped_policy(ros_context, checkpoint, tmp_path):
-    node = ros_context.create_node("kill_lockstep")
-    procs = start_graph(3, checkpoint, tmp_path, sim={"max_steps": 1000})
+def _lockstep_once(ros_context, checkpoint, log_dir, attempt):
+    """One 3-robot lockstep graph: SIGKILL policy1, then SIGTERM policy2. Returns the timings
+    (s), what to show on a miss and whether the host itself stalled meanwhile; asserts what
+    does not depend on timing (robot 0 goes on, robot 1 does not, the sim said why).
+    """
+    node = ros_context.create_node(f"kill_lockstep{attempt}")
+    procs = start_graph(3, checkpoint, log_dir, sim={"max_steps": 1000})
     try:
-        w = Watch(node, 3)
-        assert spin_until(node, lambda: len(w.arrivals) >= 10, timeout=120.0), \
-            procs["sim"].output()[-2000:]
-        gap, ticks = w.normal_gap()
-        lat_kill, freeze_kill, t_kill = w.kill(procs["policy1"], signal.SIGKILL, 1)
-        procs.pop("policy1").wait_exit(5.0)
-        lat_term, freeze_term, _ = w.kill(procs["policy2"], signal.SIGTERM, 2)
-        assert procs.pop("policy2").wait_exit(5.0) == 0
+        with HostWatch() as host:
+            w = Watch(node, 3)
+            assert spin_until(node, lambda: len(w.arrivals) >= 10, timeout=120.0), \
+                procs["sim"].output()[-2000:]
+            gap, ticks = w.normal_gap()
+            steal0 = steal_s()
+            lat_kill, freeze_kill, t_kill = w.kill(procs["policy1"], signal.SIGKILL, 1)
+            procs.pop("policy1").wait_exit(5.0)
+            lat_term, freeze_term, _ = w.kill(procs["policy2"], signal.SIGTERM, 2)
+            t_end = time.monotonic()
+            assert procs.pop("policy2").wait_exit(5.0) == 0
+            stall, steal = host.longest_stall(t_kill - 1.0, t_end), steal_s() - steal0
         print(f"\nlockstep: normal tick gap max {gap:.3f} s ({ticks} ticks in 2 s); SIGKILL "
               f"policy1: stop latency {lat_kill:.3f} s, longest freeze {freeze_kill:.3f} s; "
               f"SIGTERM policy2: stop latency {lat_term:.3f} s, longest freeze "
-              f"{freeze_term:.3f} s")
-        # the sim logs every liveliness event of the cmd writers: shown when one is missed
-        assert lat_kill <= GOAL_S and freeze_kill <= GOAL_S, \
-            (lat_kill, freeze_kill, procs["sim"].output()[-3000:])
-        assert lat_term <= GOAL_S and freeze_term <= GOAL_S, \
-            (lat_term, freeze_term, procs["sim"].output()[-3000:])
+              f"{freeze_term:.3f} s; host stall {stall:.3f} s, steal {steal:.2f} s")
         # robot 0 still turns; robot 1 no longer does (one command may have been in flight)
         assert [x for x in w.turns[0] if x > t_kill + 1.0], w.turns
         assert not [x for x in w.turns[1] if x > t_kill + 1.0], w.turns
         assert "silent" in procs["sim"].output()
+        # the sim logs every liveliness event of the cmd writers: shown when one is missed
+        timings = {"kill latency": lat_kill, "kill freeze": freeze_kill,
+                   "term latency": lat_term, "term freeze": freeze_term}
+        evidence = {"host stall s": round(stall, 3), "steal s": round(steal, 2),
+                    "sim log": procs["sim"].output()[-3000:]}
+        result = timings, evidence, stall > HOST_STALL_S or steal > HOST_STALL_S
     finally:
         bad = stop_all(procs)
         node.destroy_node()
     assert not bad, bad
+    return result
+
+
+def test_lockstep_killed_or_stopped_policy(ros_context, checkpoint, tmp_path):
+    """Within GOAL_S on a live host; a miss while the host stalled is repeated (see the
+    realtime test).
+    """
+    for attempt in range(1 + HOST_STALL_RETRIES):
+        timings, evidence, host_stalled = _lockstep_once(
+            ros_context, checkpoint, tmp_path / f"attempt{attempt}", attempt)
+        missed = max(timings.values()) > GOAL_S
+        if not (missed and host_stalled):
+            break
+        print(f"lockstep: attempt {attempt} missed while the host stalled; again")
+    assert not missed, (timings, evidence)
 
 
 def _realtime_kill_once(ros_context, checkpoint, log_dir, attempt):
