@@ -170,7 +170,11 @@ class TrainConfig(World):
     the replay never holds a slower step and the critic never learns that stopping pays:
     DDPG Full + vc (seed 0) had 99.9 % of its agent-steps pinned at full speed and stopped on
     no landmark (benchmarks/policy_diagnostics.py). TD3 adds its noise to an action inside
-    its bounds for the same reason."""
+    its bounds for the same reason. Measured, DDPG + vc seed 0, 500-episode evaluations at
+    100-600K env steps (results/README.md): Full 25 / 26 / 55 / 34 / 27 / 33 % against 21 /
+    26 / 29 / 31 / 33 / 34 without; OWC 18 / 9 / 54 / 65 / 26 / 23 % against 12 / 19 / 62 /
+    72 / 50 / 75. It unpins s (13 % of steps at full speed at 600K) but those agents then
+    idle far from the landmarks (42 % of their steps there): off."""
     policy_delay: int = 2
     """TD3's delayed actor updates: one actor (and target) update every this many critic
     updates."""
