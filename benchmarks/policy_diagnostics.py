@@ -40,6 +40,7 @@ from machine import machine_info, machine_line  # noqa: E402
 @torch.no_grad()
 def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
     from owc_policy.learning.evaluate import env_config, landmark_distances
+    from owc_policy.learning.policy import s_slot
     from owc_sim.core import make_env
     env = make_env(env_config(cfg, episodes, seed))
     obs = env.reset()
@@ -49,7 +50,7 @@ def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
     learned = hasattr(policy, "teams")          # a trained Policy (the scripted one has no u)
     if learned:
         n.update(pinned_full=[0, 0], pinned_stop=[0, 0])
-    s_slot = 0 if cfg.method == "vc" else 1     # u = (s,) for vc, (theta, s) for base
+    slot = s_slot(cfg.method)
     reached, s_by_place = None, {"s_on_m": [], "s_far_m": []}
     for _ in range(cfg.max_steps):
         pos = env.world.pos
@@ -57,11 +58,10 @@ def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
         d = d_al.min(-1).values
         if learned:
             act, info = policy.act(obs, deterministic=True, return_info=True)
-            u_s = info["u"][..., s_slot]                                # [B, A] s pre-clip
-            n["pinned_full"][0] += int((u_s > 1).sum())
-            n["pinned_stop"][0] += int((u_s < -1).sum())
-            n["pinned_full"][1] += u_s.numel()
-            n["pinned_stop"][1] += u_s.numel()
+            u_s = info["u"][..., slot]                                  # [B, A] s pre-clip
+            for key, hit in (("pinned_full", u_s > 1), ("pinned_stop", u_s < -1)):
+                n[key][0] += int(hit.sum())
+                n[key][1] += u_s.numel()
         else:
             act = policy.act(obs, deterministic=True)
         vec = pos[:, None, a:] - pos[:, :a, None]                       # [B, A, L, 2]

@@ -1,14 +1,13 @@
 """Is the host itself live? Evidence for real-time tests that measure sub-second latencies.
 
 A real-time check (a robot stopped within 0.5 s of its policy's death) measures the code and the
-host together. On this 2-core VM the whole machine is sometimes not scheduled for seconds
-(the hypervisor's steal time; CI saw a 3.1 s stop latency with the sim silent 1.7 s before the
-kill, where 100 runs beside busy loops and paged-out processes stay under 0.31 s). A test then
-needs to tell "the host stalled" from "the code was slow".
+host together. CI once saw a 3.1 s stop latency with the sim silent 1.7 s *before* the kill;
+here 14 of 14 runs stayed at 0.24-0.31 s, alone, beside three busy loops and with every graph
+process paged out. A test then needs to tell "the host stalled" from "the code was slow".
 
 Two witnesses that share nothing with the graph under test:
 - a thread of the test process sleeping ``period_s`` at a time, recording every wake-up that
-  came more than ``late_s`` late (a process of its own, so a stall of the sim's process alone
+  came more than ``late_s`` late (not a graph process, so a stall of the sim's process alone
   does not show here);
 - the host's steal time (/proc/stat): time the hypervisor ran something else on our CPUs.
 """
@@ -17,7 +16,7 @@ from __future__ import annotations
 import threading
 import time
 from pathlib import Path
-from typing import List, Optional, Tuple
+from typing import Dict, List, Tuple
 
 
 def steal_s() -> float:
@@ -36,10 +35,9 @@ class HostWatch:
         self.late: List[Tuple[float, float]] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="host_watch", daemon=True)
-        self._steal0: Optional[float] = None
+        self._mark = (time.monotonic(), steal_s())   # (monotonic s, steal s) of mark()
 
     def __enter__(self) -> "HostWatch":
-        self._steal0 = steal_s()
         self._thread.start()
         return self
 
@@ -60,6 +58,14 @@ class HostWatch:
         """The longest late wake-up between monotonic times t0 and t1 (s; 0 if none)."""
         return max((lag for t, lag in self.late if t >= t0 and t - lag <= t1), default=0.0)
 
-    def steal_since_start(self) -> float:
-        """Steal time since the watch started, s."""
-        return steal_s() - (self._steal0 or 0.0)
+    def mark(self) -> None:
+        """Open the measured window now (just before the event whose latency is measured)."""
+        self._mark = (time.monotonic(), steal_s())
+
+    def report(self, lead_s: float = 1.0) -> Dict[str, float]:
+        """Since mark() (stalls from ``lead_s`` before it, which a latency may land in):
+        {"host stall s": the longest late wake-up, "steal s": the steal time}.
+        """
+        t0, steal0 = self._mark
+        return {"host stall s": round(self.longest_stall(t0 - lead_s, time.monotonic()), 3),
+                "steal s": round(steal_s() - steal0, 2)}

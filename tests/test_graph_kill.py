@@ -18,7 +18,7 @@ import pytest
 
 from fuzz_helpers import DiagWatch
 from graph_helpers import make_checkpoint, start_graph, stop_all
-from host_watch import HostWatch, steal_s
+from host_watch import HostWatch
 from ros_helpers import spin_until
 
 pytestmark = pytest.mark.ros
@@ -79,68 +79,75 @@ class Watch:
         return max((y - x for x, y in zip(a, a[1:])), default=seconds), len(a)
 
 
-def _lockstep_once(ros_context, checkpoint, log_dir, attempt):
+def _measure_on_a_live_host(name, measure):
+    """measure(attempt) -> (timings s, evidence, extra). The timings must hold GOAL_S; a miss
+    while the host itself stalled (host_watch saw over HOST_STALL_S of stall or steal)
+    measured the host, not the code, and is repeated on a fresh graph, at most
+    HOST_STALL_RETRIES times. Returns extra of the last attempt.
+    """
+    for attempt in range(1 + HOST_STALL_RETRIES):
+        timings, evidence, extra = measure(attempt)
+        missed = max(timings.values()) > GOAL_S
+        host_stalled = max(evidence["host stall s"], evidence["steal s"]) > HOST_STALL_S
+        if not (missed and host_stalled):
+            break
+        print(f"{name}: attempt {attempt} missed while the host stalled; again")
+    assert not missed, (timings, evidence)
+    return extra
+
+
+def _lockstep_once(ros_context, checkpoint, tmp_path, attempt):
     """One 3-robot lockstep graph: SIGKILL policy1, then SIGTERM policy2. Returns the timings
-    (s), what to show on a miss and whether the host itself stalled meanwhile; asserts what
-    does not depend on timing (robot 0 goes on, robot 1 does not, the sim said why).
+    (s) and what to show on a miss; asserts what does not depend on timing (robot 0 goes on,
+    robot 1 does not, the sim said why).
     """
     node = ros_context.create_node(f"kill_lockstep{attempt}")
-    procs = start_graph(3, checkpoint, log_dir, sim={"max_steps": 1000})
+    procs = start_graph(3, checkpoint, tmp_path / f"attempt{attempt}", sim={"max_steps": 1000})
     try:
         with HostWatch() as host:
             w = Watch(node, 3)
             assert spin_until(node, lambda: len(w.arrivals) >= 10, timeout=120.0), \
                 procs["sim"].output()[-2000:]
             gap, ticks = w.normal_gap()
-            steal0 = steal_s()
+            host.mark()
             lat_kill, freeze_kill, t_kill = w.kill(procs["policy1"], signal.SIGKILL, 1)
             procs.pop("policy1").wait_exit(5.0)
             lat_term, freeze_term, _ = w.kill(procs["policy2"], signal.SIGTERM, 2)
-            t_end = time.monotonic()
+            evidence = host.report()
             assert procs.pop("policy2").wait_exit(5.0) == 0
-            stall, steal = host.longest_stall(t_kill - 1.0, t_end), steal_s() - steal0
         print(f"\nlockstep: normal tick gap max {gap:.3f} s ({ticks} ticks in 2 s); SIGKILL "
               f"policy1: stop latency {lat_kill:.3f} s, longest freeze {freeze_kill:.3f} s; "
               f"SIGTERM policy2: stop latency {lat_term:.3f} s, longest freeze "
-              f"{freeze_term:.3f} s; host stall {stall:.3f} s, steal {steal:.2f} s")
+              f"{freeze_term:.3f} s; host stall {evidence['host stall s']} s, steal "
+              f"{evidence['steal s']} s")
         # robot 0 still turns; robot 1 no longer does (one command may have been in flight)
         assert [x for x in w.turns[0] if x > t_kill + 1.0], w.turns
         assert not [x for x in w.turns[1] if x > t_kill + 1.0], w.turns
         assert "silent" in procs["sim"].output()
         # the sim logs every liveliness event of the cmd writers: shown when one is missed
+        evidence["sim log"] = procs["sim"].output()[-3000:]
         timings = {"kill latency": lat_kill, "kill freeze": freeze_kill,
                    "term latency": lat_term, "term freeze": freeze_term}
-        evidence = {"host stall s": round(stall, 3), "steal s": round(steal, 2),
-                    "sim log": procs["sim"].output()[-3000:]}
-        result = timings, evidence, stall > HOST_STALL_S or steal > HOST_STALL_S
     finally:
         bad = stop_all(procs)
         node.destroy_node()
     assert not bad, bad
-    return result
+    return timings, evidence, None
 
 
 def test_lockstep_killed_or_stopped_policy(ros_context, checkpoint, tmp_path):
-    """Within GOAL_S on a live host; a miss while the host stalled is repeated (see the
-    realtime test).
-    """
-    for attempt in range(1 + HOST_STALL_RETRIES):
-        timings, evidence, host_stalled = _lockstep_once(
-            ros_context, checkpoint, tmp_path / f"attempt{attempt}", attempt)
-        missed = max(timings.values()) > GOAL_S
-        if not (missed and host_stalled):
-            break
-        print(f"lockstep: attempt {attempt} missed while the host stalled; again")
-    assert not missed, (timings, evidence)
+    _measure_on_a_live_host("lockstep", lambda attempt: _lockstep_once(
+        ros_context, checkpoint, tmp_path, attempt))
 
 
-def _realtime_kill_once(ros_context, checkpoint, log_dir, attempt):
-    """One graph, one SIGKILL of policy1 once the graph runs steadily: (stop latency s,
-    longest /episode gap s, last turn of robot 1 after the kill s, what to show on a miss,
-    whether the host itself stalled meanwhile, robot 0's turns from 1 s after the kill).
+def _realtime_kill_once(ros_context, checkpoint, tmp_path, attempt):
+    """One 2-robot realtime graph, one SIGKILL of policy1 once the graph runs steadily.
+    Returns the timings (s), what to show on a miss and robot 0's turns from 1 s after the
+    kill.
     """
     node = ros_context.create_node(f"kill_realtime{attempt}")
-    procs = start_graph(2, checkpoint, log_dir, sim={"max_steps": 1000}, mode="realtime")
+    procs = start_graph(2, checkpoint, tmp_path / f"attempt{attempt}", sim={"max_steps": 1000},
+                        mode="realtime")
     try:
         with HostWatch() as host:
             w = Watch(node, 2)
@@ -150,24 +157,26 @@ def _realtime_kill_once(ros_context, checkpoint, log_dir, attempt):
             # the kill (CI once saw the sim silent 1.7 s before it) is not counted as its cost
             assert spin_until(node, lambda: _steady(w.arrivals), timeout=30.0), \
                 ("never 1 s of steady /episode", _gaps(w.arrivals, time.monotonic() - 5.0))
-            steal0 = steal_s()
+            host.mark()
             lat, freeze, t_kill = w.kill(procs["policy1"], signal.SIGKILL, 1)
-            t_end = time.monotonic()
+            evidence = host.report()
             procs.pop("policy1").wait_exit(5.0)
-            last_turn = max([x for x in w.turns[1]], default=t_kill) - t_kill
-            stall, steal = host.longest_stall(t_kill - 1.0, t_end), steal_s() - steal0
+        last_turn = max([x for x in w.turns[1]], default=t_kill) - t_kill
+        print(f"\nrealtime: SIGKILL policy1: reported stopped after {lat:.3f} s, last turn "
+              f"{max(last_turn, 0.0):.3f} s after the kill, longest /episode gap "
+              f"{freeze:.3f} s; host stall {evidence['host stall s']} s, steal "
+              f"{evidence['steal s']} s")
         # on a miss: the /episode gaps around the kill, the host's own stalls and the sim's log,
         # to tell a sim that stalled from a host that was not scheduled
-        evidence = {"gaps": _gaps(w.arrivals, t_kill - 2.0), "host stall s": round(stall, 3),
-                    "steal s": round(steal, 2), "sim log": procs["sim"].output()[-3000:]}
-        result = (lat, freeze, last_turn, evidence,
-                  stall > HOST_STALL_S or steal > HOST_STALL_S,
-                  [x for x in w.turns[0] if x > t_kill + 1.0])
+        evidence.update(gaps=_gaps(w.arrivals, t_kill - 2.0),
+                        sim_log=procs["sim"].output()[-3000:])
+        timings = {"stop latency": lat, "freeze": freeze, "last turn": last_turn}
+        robot0_turns = [x for x in w.turns[0] if x > t_kill + 1.0]
     finally:
         bad = stop_all(procs)
         node.destroy_node()
     assert not bad, bad
-    return result
+    return timings, evidence, robot0_turns
 
 
 def _steady(arrivals, window_s=1.0):
@@ -180,20 +189,6 @@ def _gaps(arrivals, since):
 
 
 def test_realtime_killed_policy(ros_context, checkpoint, tmp_path):
-    """The goal holds on a live host. A miss while the host itself stalled (its stall or steal
-    time over HOST_STALL_S, seen by host_watch) measured the host, not the code: the kill is
-    repeated on a fresh graph, at most HOST_STALL_RETRIES times, each attempt printed.
-    """
-    for attempt in range(1 + HOST_STALL_RETRIES):
-        lat, freeze, last_turn, evidence, host_stalled, robot0_turns = \
-            _realtime_kill_once(ros_context, checkpoint, tmp_path / f"attempt{attempt}", attempt)
-        print(f"\nrealtime: SIGKILL policy1: reported stopped after {lat:.3f} s, last turn "
-              f"{max(last_turn, 0.0):.3f} s after the kill, longest /episode gap "
-              f"{freeze:.3f} s; host stall {evidence['host stall s']} s, steal "
-              f"{evidence['steal s']} s")
-        missed = not (lat <= GOAL_S and freeze <= GOAL_S and last_turn <= GOAL_S)
-        if not (missed and host_stalled):
-            break
-        print(f"realtime: attempt {attempt} missed while the host stalled; again")
-    assert not missed, (lat, freeze, last_turn, evidence)
+    robot0_turns = _measure_on_a_live_host("realtime", lambda attempt: _realtime_kill_once(
+        ros_context, checkpoint, tmp_path, attempt))
     assert robot0_turns, "robot 0 no longer turns after robot 1's policy died"

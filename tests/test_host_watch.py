@@ -9,6 +9,7 @@ from host_watch import HostWatch, steal_s
 def test_host_watch_records_a_stall_of_its_thread():
     with HostWatch(period_s=0.01, late_s=0.1) as host:
         time.sleep(0.05)
+        host.mark()
         old = sys.getswitchinterval()
         sys.setswitchinterval(5.0)          # the busy loop below keeps the GIL for its 0.5 s
         try:
@@ -18,6 +19,8 @@ def test_host_watch_records_a_stall_of_its_thread():
         finally:
             sys.setswitchinterval(old)
         time.sleep(0.05)
+        report = host.report()
+    assert report["host stall s"] >= 0.3 and report["steal s"] >= 0.0, report
     assert host.longest_stall(t0, t0 + 0.5) >= 0.3, host.late
     assert host.longest_stall(t0 + 5.0, t0 + 6.0) == 0.0    # nothing recorded in another window
 

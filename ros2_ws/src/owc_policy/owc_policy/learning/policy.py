@@ -158,9 +158,14 @@ def history_valid(steps: torch.Tensor, history: int) -> torch.Tensor:
     return (steps[:, None] >= history - 1 - j).float()
 
 
+def s_slot(method: str) -> int:
+    """Where s is in the actor's output u: vc u = (s,), base u = (theta, s)."""
+    return 0 if method == "vc" else 1
+
+
 def clip_s_output(u: torch.Tensor, method: str) -> torch.Tensor:
     """u with its s slot clipped to [-1, 1] (theta's slot of base is periodic: left as is)."""
-    slot = 0 if method == "vc" else 1
+    slot = s_slot(method)
     out = u.clone()
     out[..., slot] = u[..., slot].clamp(-1, 1)
     return out
@@ -174,11 +179,9 @@ def squash(u: torch.Tensor, method: str, max_dist: torch.Tensor,
     straight_through: the clip passes its gradient as if it were the identity (values are
     clipped all the same), so an output past an end still learns which way Q wants it.
     """
-    if method == "vc":
-        s_unit = u[..., 0]
-    else:
+    if method != "vc":
         theta_rel = wrap(math.pi * u[..., 0])
-        s_unit = u[..., 1]
+    s_unit = u[..., s_slot(method)]
     clipped = s_unit.clamp(-1, 1)
     if straight_through:
         clipped = s_unit + (clipped - s_unit).detach()
