@@ -327,6 +327,13 @@ class TrainConfig(World):
     results/ablation_known.md): 86.5 % map / 89.6 % belief against 81.1 / 80.9 without
     memory, where a robot must remember teammates it saw (seed 1: 81.5 / 86.7). The shipped
     owc_vc / full_vc / none_vc use 3."""
+    fg_lstm_state: bool = False
+    """Ours, beyond the paper (R-MADDPG only): f and g also read the actor's LSTM state
+    h_{t-1} (lstm_hidden numbers per agent, the state before this step's scan: what
+    Policy.act feeds the LSTM, stored in the replay beside each row), detached, so f / g's
+    losses do not train the LSTM. Why: R-MADDPG OWC base (96.6 %) beat vc (89.6; 92.9 with
+    belief scoring) by remembering where it saw the landmarks, while f / g read only the
+    last T steps (results/README.md). Changes f / g's input size (ARCH_FIELDS)."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
@@ -405,6 +412,11 @@ class TrainConfig(World):
         if self.vc_memory > 1 and self.f_theta_input:
             raise ValueError(f"--vc-memory={self.vc_memory}: f_theta_input turns the newest "
                              "scan bearings per candidate and reads no memory; use one of them")
+        if self.fg_lstm_state and (self.algo != "rmaddpg" or "vc" not in
+                                   (self.method, self.adv_method)):
+            raise ValueError("--fg-lstm-state: f and g read R-MADDPG's LSTM state; it needs "
+                             f"--algo rmaddpg and a vc team (got --algo {self.algo} "
+                             f"--method {self.method})")
         label_task, what = LABEL_TASKS.get(self.g_label, (self.task, ""))
         if label_task != self.task:
             raise ValueError(f"--g-label={self.g_label} {what} ({label_task}), not for "
@@ -445,7 +457,8 @@ class TrainConfig(World):
 # trained with (network shapes depend on g_scan_bearings; a resumed run's labels on
 # g_cone_deg).
 ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": False,
-               "vc_score": "map", "vc_memory": 1, "explore_clipped": False}
+               "vc_score": "map", "vc_memory": 1, "explore_clipped": False,
+               "fg_lstm_state": False}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them.
@@ -455,4 +468,4 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
                "g_scan_bearings", "g_theta_input",
                "critic_input", "f_theta_input", "history_mask", "world_frame_actions",
-               "critic_geometry", "vc_memory")
+               "critic_geometry", "vc_memory", "fg_lstm_state")

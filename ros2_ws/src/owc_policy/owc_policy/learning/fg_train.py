@@ -18,7 +18,7 @@ from owc_sim.core.scenarios import SimpleSpread
 
 from .config import PROBE_TARGET_LABELS, TrainConfig
 from .features import EnvSpec, obs_vectors, with_memory
-from .policy import Policy
+from .policy import Policy, with_lstm_state
 from .replay import ReplayBuffer
 from .vc import f_loss, g_loss
 
@@ -112,6 +112,9 @@ class FGTrainer:
                                                  o.scans[:, sel])
             if past is not None:
                 hist, hist_g = self.memory_inputs(past, sel, hist, hist_g)
+            if self.cfg.fg_lstm_state:  # the h Policy.act read for this row (replay's rnn_in)
+                h = buf.get(f"h{ti}", row, env)[:, sel].float()
+                hist, hist_g = with_lstm_state(hist, hist_g, h)
             hist_g = hist_g.reshape(-1, hist_g.shape[-1])
             hist = hist.reshape(hist_g.shape[0], -1)
             s_next = o2.self_topology[:, sel].reshape(-1, self.spec.n_entities)

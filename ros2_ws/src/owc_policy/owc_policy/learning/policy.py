@@ -31,6 +31,16 @@ def wrap(x: torch.Tensor) -> torch.Tensor:
     return torch.remainder(x + math.pi, 2 * math.pi) - math.pi
 
 
+def with_lstm_state(hist: torch.Tensor, hist_g: torch.Tensor,
+                    h: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+    """f / g inputs [.., D_f], [.., D_g] with the LSTM state h [.., H] in front
+    (TrainConfig.fg_lstm_state; in front so FNetTheta still finds the bearings last).
+    Detached: f / g's losses do not train the actor's LSTM.
+    """
+    h = h.detach().to(hist.dtype)
+    return torch.cat([h, hist], -1), torch.cat([h, hist_g], -1)
+
+
 class TeamModel(nn.Module):
     def __init__(self, cfg: TrainConfig, spec: EnvSpec, agents: List[int], method: str) -> None:
         super().__init__()
@@ -79,17 +89,18 @@ class TeamModel(nn.Module):
             hist = spec.state_dim + spec.comm_dim
             extra_f = spec.bearing_dim if cfg.f_scan_bearings else 0
             k = cfg.vc_memory  # features.with_memory: K inputs and K - 1 validity flags
+            h_in = cfg.lstm_hidden if cfg.fg_lstm_state else 0  # with_lstm_state, in front
             if cfg.f_theta_input:
                 if not cfg.f_scan_bearings:
                     raise ValueError("f_theta_input needs f_scan_bearings (it turns them)")
-                self.f = FNetTheta(hist + extra_f, extra_f, m,
+                self.f = FNetTheta(h_in + hist + extra_f, extra_f, m,
                                    candidate_angles(cfg.n_directions), cfg.fg_hidden,
                                    cfg.fg_layers)
             else:
-                self.f = FNet(k * (hist + extra_f) + k - 1, m, cfg.n_directions,
+                self.f = FNet(h_in + k * (hist + extra_f) + k - 1, m, cfg.n_directions,
                               cfg.fg_hidden, cfg.fg_layers)
             extra_g = spec.g_bearing_dim if cfg.g_scan_bearings else 0
-            self.g = GNet(k * (hist + extra_g) + k - 1, m, cfg.fg_hidden, cfg.fg_layers,
+            self.g = GNet(h_in + k * (hist + extra_g) + k - 1, m, cfg.fg_hidden, cfg.fg_layers,
                           cfg.g_theta_input)
 
     # -- feature pipeline --------------------------------------------------------------
@@ -384,6 +395,8 @@ class Policy(nn.Module):
                                               obs.scans[:, sel])
                 if self.cfg.vc_memory > 1:
                     hist, hist_g = self.remember((ti, tuple(ag_idx)), hist, hist_g, steps)
+                if self.cfg.fg_lstm_state:  # h_{t-1}: the state the replay stores (rnn_in)
+                    hist, hist_g = with_lstm_state(hist, hist_g, prev[0][:, pos_in_rows])
                 hist = hist.reshape(b * len(sel), -1)
                 k_best = search(team.f, team.g, hist, hist_g.reshape(b * len(sel), -1),
                                 aim=self.cfg.vc_aim, score=self.cfg.vc_score)
