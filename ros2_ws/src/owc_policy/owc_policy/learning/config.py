@@ -334,8 +334,8 @@ class TrainConfig(World):
     losses do not train the LSTM. Why: R-MADDPG OWC base (96.6 %) beat vc (89.6; 92.9 with
     belief scoring); its recurrent actor can remember where it saw the landmarks, while f /
     g read only the last T steps (results/README.md). Changes f / g's input size
-    (ARCH_FIELDS). Measured (R-MADDPG OWC + vc, seed 0, the grid cell's 800K schedule, 10K episodes;
-    results/runs/ablation_fgh): 90.5 +- 0.4 % map / 93.3 +- 0.3 % belief against 89.6 / 92.9
+    (ARCH_FIELDS). Measured (R-MADDPG OWC + vc, seed 0, the grid cell's 800K schedule, 10K
+    episodes; results/runs/ablation_fgh): 90.5 +- 0.4 % map / 93.3 +- 0.3 % belief against 89.6 / 92.9
     without, level within a seed's spread and still 6 points below base (96.6); its curve was
     slower early (26.7 / 82.0 % at 100 / 200K against 45.2 / 87.7). Off: the actor's LSTM
     state, read this way, does not close the gap to base (one seed)."""
