@@ -335,10 +335,10 @@ class TrainConfig(World):
     belief scoring); its recurrent actor can remember where it saw the landmarks, while f /
     g read only the last T steps (results/README.md). Changes f / g's input size
     (ARCH_FIELDS). Measured (R-MADDPG OWC + vc, seed 0, the grid cell's 800K schedule, 10K
-    episodes; results/runs/ablation_fgh): 90.5 +- 0.4 % map / 93.3 +- 0.3 % belief against 89.6 / 92.9
-    without, level within a seed's spread and still 6 points below base (96.6); its curve was
-    slower early (26.7 / 82.0 % at 100 / 200K against 45.2 / 87.7). Off: the actor's LSTM
-    state, read this way, does not close the gap to base (one seed)."""
+    episodes; results/runs/ablation_fgh): 90.5 +- 0.4 % map / 93.3 +- 0.3 % belief against
+    89.6 / 92.9 without, level within a seed's spread and still 6 points below base (96.6);
+    its curve was slower early (26.7 / 82.0 % at 100 / 200K against 45.2 / 87.7). Off: the
+    actor's LSTM state, read this way, does not close the gap to base (one seed)."""
     vc_random_prob_final: float = 0.1
     """Ours: ``vc_random_prob`` decays linearly to this over training (the critic's theta'
     target is the search's greedy choice, stored beside the taken one, so exploration does
