@@ -168,8 +168,8 @@ def _realtime_kill_once(ros_context, checkpoint, tmp_path, attempt):
               f"{evidence['steal s']} s")
         # on a miss: the /episode gaps around the kill, the host's own stalls and the sim's log,
         # to tell a sim that stalled from a host that was not scheduled
-        evidence.update(gaps=_gaps(w.arrivals, t_kill - 2.0),
-                        sim_log=procs["sim"].output()[-3000:])
+        evidence.update({"gaps": _gaps(w.arrivals, t_kill - 2.0),
+                         "sim log": procs["sim"].output()[-3000:]})
         timings = {"stop latency": lat, "freeze": freeze, "last turn": last_turn}
         robot0_turns = [x for x in w.turns[0] if x > t_kill + 1.0]
     finally:

@@ -113,7 +113,7 @@ class FGTrainer:
             if past is not None:
                 hist, hist_g = self.memory_inputs(past, sel, hist, hist_g)
             if self.cfg.fg_lstm_state:  # the h Policy.act read for this row (replay's rnn_in)
-                h = buf.get(f"h{ti}", row, env)[:, sel].float()
+                h = buf.get(f"h{ti}", row, env)[:, sel]  # float16 rows come back as float32
                 hist, hist_g = with_lstm_state(hist, hist_g, h)
             hist_g = hist_g.reshape(-1, hist_g.shape[-1])
             hist = hist.reshape(hist_g.shape[0], -1)
