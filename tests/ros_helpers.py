@@ -159,3 +159,24 @@ def spin_until(node, predicate: Callable[[], bool], timeout: float, period: floa
         if predicate():
             return True
     return predicate()
+
+
+def call_idempotent(node, client, request, timeout: float, resend_every: float = 3.0):
+    """Call a service whose request may be repeated without changing the outcome (a world reset
+    to given positions) and return the first response, or None after `timeout` s.
+
+    Fast DDS waits only 100 ms for the client's response reader to match before it drops a
+    response ("failed to send response (timeout): client will not receive response",
+    rmw_fastrtps #390 / #467), and wait_for_service can return before that match on a loaded
+    machine: one request can then hang for ever. So the request is sent again every
+    `resend_every` s until one response arrives."""
+    deadline = time.monotonic() + timeout
+    futures = [client.call_async(request)]
+    while time.monotonic() < deadline:
+        slot = min(resend_every, deadline - time.monotonic())
+        if spin_until(node, lambda: any(f.done() for f in futures), timeout=max(slot, 0.0)):
+            return next(f for f in futures if f.done()).result()
+        if time.monotonic() < deadline:
+            futures.append(client.call_async(request))
+    done = [f for f in futures if f.done()]
+    return done[0].result() if done else None

@@ -9,7 +9,7 @@ import time
 import pytest
 
 from graph_helpers import stop_all
-from ros_helpers import NodeProcess, spin_until
+from ros_helpers import NodeProcess, call_idempotent, spin_until
 
 pytestmark = pytest.mark.ros
 QOS = 50
@@ -39,9 +39,9 @@ def _reset(node, **kw):
 
     client = node.create_client(ResetWorld, "/reset_world")
     assert client.wait_for_service(timeout_sec=30.0)
-    fut = client.call_async(ResetWorld.Request(seed=-1, **kw))
-    assert spin_until(node, fut.done, timeout=10.0)
-    assert fut.result().success, fut.result().message
+    response = call_idempotent(node, client, ResetWorld.Request(seed=-1, **kw), timeout=20.0)
+    assert response is not None, "no reset response in 20 s"
+    assert response.success, response.message
     node.destroy_client(client)
 
 

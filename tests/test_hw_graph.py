@@ -9,7 +9,7 @@ import time
 import pytest
 
 from graph_helpers import stop_all
-from ros_helpers import NodeProcess, spin_until
+from ros_helpers import NodeProcess, call_idempotent, spin_until
 from test_hw_fw_gates import built, needs_tools  # noqa: F401 - fixture
 from test_hw_transceiver_serial import Beacons
 
@@ -47,10 +47,12 @@ def _reset(node, dirs):
 
     client = node.create_client(ResetWorld, "/reset_world")
     assert client.wait_for_service(timeout_sec=60.0)
-    fut = client.call_async(ResetWorld.Request(seed=-1, robot_x=[-0.3, 0.3], robot_y=[0.0, 0.0],
-                                               robot_view_direction=dirs, **LM))
-    assert spin_until(node, fut.done, timeout=30.0)   # the first reset builds placements
-    assert fut.result().success, fut.result().message
+    request = ResetWorld.Request(seed=-1, robot_x=[-0.3, 0.3], robot_y=[0.0, 0.0],
+                                 robot_view_direction=dirs, **LM)
+    # the first reset builds placements: resend slowly, so a slow answer is not taken for lost
+    response = call_idempotent(node, client, request, timeout=30.0, resend_every=10.0)
+    assert response is not None, "no reset response in 30 s"
+    assert response.success, response.message
     node.destroy_client(client)
 
 

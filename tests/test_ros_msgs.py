@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from ros_helpers import NodeProcess, spin_until
+from ros_helpers import NodeProcess, call_idempotent, spin_until
 
 pytestmark = pytest.mark.ros
 
@@ -65,9 +65,8 @@ def test_every_owc_msgs_type_crosses_processes(ros_node, tmp_path):
 
         request = ResetWorld.Request(seed=41, robot_x=[0.1, 0.2], robot_y=[0.3, 0.4],
                                      robot_view_direction=[0.0, 1.0])
-        future = client.call_async(request)
-        assert spin_until(ros_node, future.done, timeout=10.0)
-        response = future.result()
+        response = call_idempotent(ros_node, client, request, timeout=10.0)
+        assert response is not None, echo.output()
         assert response.success and response.episode == 42
         assert response.message == "2 robots, seed 41"
     finally:
