@@ -171,12 +171,10 @@ def call_idempotent(node, client, request, timeout: float, resend_every: float =
     machine: one request can then hang for ever. So the request is sent again every
     `resend_every` s until one response arrives."""
     deadline = time.monotonic() + timeout
-    futures = [client.call_async(request)]
+    futures = []
     while time.monotonic() < deadline:
+        futures.append(client.call_async(request))
         slot = min(resend_every, deadline - time.monotonic())
-        if spin_until(node, lambda: any(f.done() for f in futures), timeout=max(slot, 0.0)):
+        if spin_until(node, lambda: any(f.done() for f in futures), timeout=slot):
             return next(f for f in futures if f.done()).result()
-        if time.monotonic() < deadline:
-            futures.append(client.call_async(request))
-    done = [f for f in futures if f.done()]
-    return done[0].result() if done else None
+    return None
