@@ -178,3 +178,20 @@ def call_idempotent(node, client, request, timeout: float, resend_every: float =
         if spin_until(node, lambda: any(f.done() for f in futures), timeout=slot):
             return next(f for f in futures if f.done()).result()
     return None
+
+
+def reset_world(node, request, service: str = "/reset_world", wait_s: float = 30.0,
+                timeout: float = 20.0, resend_every: float = 3.0) -> None:
+    """Reset the sim node's world with one ResetWorld request (idempotent: given positions) and
+    assert it was answered and succeeded; the client is destroyed afterwards."""
+    from owc_msgs.srv import ResetWorld
+
+    client = node.create_client(ResetWorld, service)
+    try:
+        assert client.wait_for_service(timeout_sec=wait_s), f"no {service} service in {wait_s} s"
+        response = call_idempotent(node, client, request, timeout=timeout,
+                                   resend_every=resend_every)
+        assert response is not None, f"no {service} response in {timeout} s"
+        assert response.success, response.message
+    finally:
+        node.destroy_client(client)

@@ -9,7 +9,7 @@ import time
 import pytest
 
 from graph_helpers import stop_all
-from ros_helpers import NodeProcess, call_idempotent, spin_until
+from ros_helpers import NodeProcess, reset_world, spin_until
 
 pytestmark = pytest.mark.ros
 QOS = 50
@@ -37,12 +37,7 @@ def channel_graph(ros_context, tmp_path_factory):
 def _reset(node, **kw):
     from owc_msgs.srv import ResetWorld
 
-    client = node.create_client(ResetWorld, "/reset_world")
-    assert client.wait_for_service(timeout_sec=30.0)
-    response = call_idempotent(node, client, ResetWorld.Request(seed=-1, **kw), timeout=20.0)
-    assert response is not None, "no reset response in 20 s"
-    assert response.success, response.message
-    node.destroy_client(client)
+    reset_world(node, ResetWorld.Request(seed=-1, **kw))
 
 
 def test_owc_frames_only_from_a_tx_in_view(channel_graph, ros_node):

@@ -9,7 +9,7 @@ import time
 import pytest
 
 from graph_helpers import stop_all
-from ros_helpers import NodeProcess, call_idempotent, spin_until
+from ros_helpers import NodeProcess, reset_world, spin_until
 from test_hw_fw_gates import built, needs_tools  # noqa: F401 - fixture
 from test_hw_transceiver_serial import Beacons
 
@@ -45,15 +45,10 @@ def hw_graph(built, ros_context, tmp_path_factory):  # noqa: F811
 def _reset(node, dirs):
     from owc_msgs.srv import ResetWorld
 
-    client = node.create_client(ResetWorld, "/reset_world")
-    assert client.wait_for_service(timeout_sec=60.0)
     request = ResetWorld.Request(seed=-1, robot_x=[-0.3, 0.3], robot_y=[0.0, 0.0],
                                  robot_view_direction=dirs, **LM)
     # the first reset builds placements: resend slowly, so a slow answer is not taken for lost
-    response = call_idempotent(node, client, request, timeout=30.0, resend_every=10.0)
-    assert response is not None, "no reset response in 30 s"
-    assert response.success, response.message
-    node.destroy_client(client)
+    reset_world(node, request, wait_s=60.0, timeout=30.0, resend_every=10.0)
 
 
 def test_graph_delivers_only_in_view_pairs(hw_graph, ros_node):
