@@ -1,4 +1,4 @@
-"""Where the vc direction search loses: the same trained actor, three ways to pick theta.
+"""Where the vc direction search loses: the same trained actor, several ways to pick theta.
 
     .venv/bin/python benchmarks/search_diagnostics.py --checkpoint runs/NAME/checkpoint
 
@@ -10,6 +10,11 @@ step length s is kept and theta comes from
   when its disc overlaps the FOV; occlusion ignored): what a perfect f would give,
 - ``soft_view``: the shipped search scoring f's probabilities instead of its views binarised
   at 0.5 (TrainConfig.vc_score ``belief``, ``evaluate --vc-score belief``),
+- ``sub_bin``: the shipped search, turned by less than a bin: the circular centroid of the
+  candidates within ``SUB_BIN_DELTA`` of g's best score and 60 deg of it, weighted by how far
+  above that level each is (g's cone label makes a plateau about 60 deg wide, on which the
+  argmax falls anywhere), as a continuous angle (the policy's candidate grid is swapped for
+  a 0.1 deg one while it runs),
 - ``oracle``: the candidate nearest the bearing of the agent's landmark in the best
   one-to-one assignment of agents to landmarks (privileged: an upper bound for the search).
 Beside each: the success (0.1 m at step 20), and over agent-steps more than 0.1 m from the
@@ -37,7 +42,20 @@ import torch  # noqa: E402
 sys.path.insert(0, str(REPO / "benchmarks"))
 from machine import machine_info, machine_line  # noqa: E402
 
-MODES = ("search", "true_view", "soft_view", "oracle")
+MODES = ("search", "true_view", "soft_view", "sub_bin", "oracle")
+SUB_BIN_DELTA = 0.1  # g probability below its best that still counts to the plateau
+SUB_BIN_WINDOW = math.radians(60.0)
+FINE_BINS = 3600  # the grid sub_bin's angles are rounded to (0.1 deg)
+
+
+def plateau_centre(q: torch.Tensor, best: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
+    """Relative angle [N] rad: the centroid of g's top plateau around candidate ``best`` [N]
+    (scores q [N, K] at candidate angles [K])."""
+    base = angles[best]
+    d = torch.remainder(angles[None] - base[:, None] + math.pi, 2 * math.pi) - math.pi
+    top = q.gather(1, best[:, None]) - SUB_BIN_DELTA
+    w = (q - top).clamp_min(0) * (d.abs() <= SUB_BIN_WINDOW)
+    return base + torch.atan2((w * torch.sin(d)).sum(1), (w * torch.cos(d)).sum(1))
 
 
 def assigned_bearing(pos: torch.Tensor, a: int):
@@ -82,6 +100,9 @@ def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
             return chosen["bins"].reshape(-1)
         if mode == "soft_view":  # the shipped search with --vc-score belief
             return saved(f, g, hist, hist_g, aim=aim, score="belief")
+        if mode == "sub_bin":  # an index into the fine grid policy.angles holds meanwhile
+            best, q = saved(f, g, hist, hist_g, return_scores=True, aim=aim, score=score)
+            return angle_to_bin(plateau_centre(q, best, angles.to(q.device)), FINE_BINS)
         s = chosen["views"].reshape(hist.shape[0], angles.numel(), -1)  # [N, K, M]
         n, k, m = s.shape
         if g.theta_input:  # this g scores (view, candidate angle): the search's own pairs
@@ -90,9 +111,11 @@ def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
               s.reshape(n * k, s.shape[-1]))
         return arc_centre(torch.sigmoid(q).reshape(n, k))
 
-    saved = policy_mod.search
+    saved, grid = policy_mod.search, policy.angles
     if mode != "search":
         policy_mod.search = override
+    if mode == "sub_bin":
+        policy.angles = candidate_angles(FINE_BINS).to(grid.device)
     try:
         obs = env.reset()
         policy.reset()
@@ -113,7 +136,7 @@ def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
             errors.append(err[sel])
             obs, _, _, info = env.step(act)
     finally:
-        policy_mod.search = saved
+        policy_mod.search, policy.angles = saved, grid
     e = torch.cat(errors) * 180 / math.pi
     return {"success": round(100 * float(info["success"].mean()), 1),
             "landmark_in_view": round(100 * in_view / max(far, 1), 1),
