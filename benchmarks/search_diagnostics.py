@@ -51,8 +51,9 @@ FINE_BINS = 3600  # the grid sub_bin's angles are rounded to (0.1 deg)
 def plateau_centre(q: torch.Tensor, best: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
     """Relative angle [N] rad: the centroid of g's top plateau around candidate ``best`` [N]
     (scores q [N, K] at candidate angles [K])."""
+    from owc_policy.learning.policy import wrap
     base = angles[best]
-    d = torch.remainder(angles[None] - base[:, None] + math.pi, 2 * math.pi) - math.pi
+    d = wrap(angles[None] - base[:, None])
     top = q.gather(1, best[:, None]) - SUB_BIN_DELTA
     w = (q - top).clamp_min(0) * (d.abs() <= SUB_BIN_WINDOW)
     return base + torch.atan2((w * torch.sin(d)).sum(1), (w * torch.cos(d)).sum(1))
