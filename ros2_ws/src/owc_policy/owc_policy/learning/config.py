@@ -308,7 +308,9 @@ class TrainConfig(World):
     it. Measured on the final checkpoints of results/table1.md, 10K episodes each: MADDPG OWC
     85.1 -> 87.0 and Full 85.8 -> 89.1 % (3 seeds), none 66.9 -> 65.8, DDPG / R-MADDPG /
     MARL-TRANS OWC +3.8 / +3.3 / +6.9 points; median turn error 22 -> 17 deg
-    (results/search_diagnostics.md). Training keeps ``map``: belief in the rollouts not tried."""
+    (results/search_diagnostics.md). Training keeps ``map``: with ``belief`` in the rollouts
+    too (km3 at OWC, seed 0, 800K) the final policy scored 87.8 % belief / 83.5 % map against
+    89.2 / 86.6 trained with ``map`` (results/README.md, 2026-12-24 #12)."""
     vc_memory: int = 1
     """Ours, beyond the paper: f and g read the vc inputs (eq. 2 and 4: positions, directions,
     topology and own-scan bearings of the last T steps) of this many decision steps spaced T
