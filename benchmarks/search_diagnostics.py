@@ -41,6 +41,7 @@ import torch  # noqa: E402
 
 sys.path.insert(0, str(REPO / "benchmarks"))
 from machine import machine_info, machine_line  # noqa: E402
+from owc_policy.learning.policy import wrap  # noqa: E402
 
 MODES = ("search", "true_view", "soft_view", "sub_bin", "oracle")
 SUB_BIN_DELTA = 0.1  # g probability below its best that still counts to the plateau
@@ -51,7 +52,6 @@ FINE_BINS = 3600  # the grid sub_bin's angles are rounded to (0.1 deg)
 def plateau_centre(q: torch.Tensor, best: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
     """Relative angle [N] rad: the centroid of g's top plateau around candidate ``best`` [N]
     (scores q [N, K] at candidate angles [K])."""
-    from owc_policy.learning.policy import wrap
     base = angles[best]
     d = wrap(angles[None] - base[:, None])
     top = q.gather(1, best[:, None]) - SUB_BIN_DELTA
@@ -75,7 +75,7 @@ def true_views(pos, radius, view_dir, angles, fov, a):
     half = torch.asin((radius[None, None] / d).clamp(max=1.0))          # [B, A, E] rad
     bear = torch.atan2(vec[..., 1], vec[..., 0])
     th = view_dir[..., None] + angles                                   # [B, A, K]
-    err = torch.remainder(bear[:, :, None] - th[..., None] + math.pi, 2 * math.pi) - math.pi
+    err = wrap(bear[:, :, None] - th[..., None])
     vis = (err.abs() < fov / 2 + half[:, :, None]).float()
     idx = torch.arange(a)
     vis[:, idx, :, idx] = 0.0                                           # not itself
@@ -125,11 +125,11 @@ def run(policy, cfg, mode: str, episodes: int, seed: int) -> dict:
         for _ in range(cfg.max_steps):
             pos = env.world.pos
             bear, dist = assigned_bearing(pos, a)
-            rel = torch.remainder(bear - obs.view_dir + math.pi, 2 * math.pi) - math.pi
+            rel = wrap(bear - obs.view_dir)
             chosen["bins"] = angle_to_bin(rel, cfg.n_directions)
             chosen["views"] = true_views(pos, radius, obs.view_dir, angles, fov, a)
             act = policy.act(obs, deterministic=True)
-            err = (torch.remainder(bear - act[..., 0] + math.pi, 2 * math.pi) - math.pi).abs()
+            err = wrap(bear - act[..., 0]).abs()
             sel = dist > env.cfg.cover_threshold
             half = torch.asin((radius[a] / dist.clamp_min(1e-6)).clamp(max=1.0))
             far += int(sel.sum())
