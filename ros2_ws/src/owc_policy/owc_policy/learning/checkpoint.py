@@ -79,9 +79,15 @@ def read(path: Union[str, Path]) -> dict:
     return blob
 
 
+# ARCH_FIELDS that shape only one algorithm's networks (a MADDPG run written before
+# ppo_value existed resumes under today's default)
+ALGO_ONLY_FIELDS = {"ppo_value": "marl_trans"}
+
+
 def check_config(saved: TrainConfig, expected: TrainConfig) -> None:
     diff = [f"{k}: checkpoint {getattr(saved, k)!r} != requested {getattr(expected, k)!r}"
-            for k in ARCH_FIELDS if getattr(saved, k) != getattr(expected, k)]
+            for k in ARCH_FIELDS if getattr(saved, k) != getattr(expected, k)
+            and ALGO_ONLY_FIELDS.get(k, saved.algo) == saved.algo]
     if diff:
         raise CheckpointError("checkpoint config does not match: " + "; ".join(diff))
 

@@ -24,6 +24,7 @@ from owc_sim.core.config import strict_from_dict
 ALGOS = ("maddpg", "ddpg", "rmaddpg", "marl_trans")
 METHODS = ("vc", "base")
 CRITIC_INPUTS = ("state", "features")
+PPO_VALUES = ("state", "shared")
 G_LABELS = ("difference", "team", "matching", "known_matching", "pursuit", "guard")
 # g labels made for one task (what each needs of it), refused on any other
 LABEL_TASKS = {"known_matching": ("simple_spread", "assigns agents to landmarks"),
@@ -371,6 +372,18 @@ class TrainConfig(World):
     ppo_lr: float = 3e-4
     """Ours: PPO Adam lr. Paper's 1e-3 is for the DDPG family; PPO with 5x256 MLPs is
     unstable there."""
+    ppo_value: str = "state"
+    """Ours: MARL-TRANS's value function. ``state`` = MAPPO's recipe (Yu et al. 2022): a
+    centralised V on the true world state (``BatchedEnv.state()``) and the episode's step
+    fraction t / max_steps (the 20-step limit is a truncation, Pardo et al. 2018), one
+    value per team agent, a network of its own with its own gradient clip, trained on
+    targets normalised by a running mean / std (MAPPO's ValueNorm); the actor still sees
+    only its scans and messages. ``shared`` = a value head on the actor's input, sharing
+    the conv encoder and the attention, one gradient clip over both losses (before
+    2026-12-24 #13). Measured at the first updates of Full base (`shared`): the value
+    loss's gradient norm was 107-121 and the policy loss's 0.14-0.24, so the joint clip at
+    0.5 scaled the policy gradient by ~0.005 and PPO without f / g did not learn theta
+    (Full base 3.2 %, results/README.md)."""
     # ---- logging / checkpoints -------------------------------------------------------
     eval_every: int = 50_000
     """Env steps between deterministic evaluations during training (the learning curve:
@@ -397,7 +410,7 @@ class TrainConfig(World):
         for name, allowed in (("task", TASKS), ("algo", ALGOS), ("comm", COMMS),
                               ("method", METHODS), ("critic_input", CRITIC_INPUTS),
                               ("g_label", G_LABELS), ("vc_aim", VC_AIMS),
-                              ("vc_score", VC_SCORES)):
+                              ("vc_score", VC_SCORES), ("ppo_value", PPO_VALUES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"--{name.replace('_', '-')}={getattr(self, name)!r}: allowed "
                                  f"{', '.join(allowed)}")
@@ -465,7 +478,7 @@ class TrainConfig(World):
 # g_cone_deg).
 ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": False,
                "vc_score": "map", "vc_memory": 1, "explore_clipped": False,
-               "fg_lstm_state": False}
+               "fg_lstm_state": False, "ppo_value": "shared"}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them.
@@ -475,4 +488,4 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
                "g_scan_bearings", "g_theta_input",
                "critic_input", "f_theta_input", "history_mask", "world_frame_actions",
-               "critic_geometry", "vc_memory", "fg_lstm_state")
+               "critic_geometry", "vc_memory", "fg_lstm_state", "ppo_value")

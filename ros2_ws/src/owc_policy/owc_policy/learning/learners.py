@@ -16,14 +16,11 @@ Off-policy update of a team (Sec. III-D, "usual Actor-Critic training", centrali
   mentions for its R-MADDPG result).
 - f / g (vc teams): eq. 3 / eq. 5 on their own batch, Adam lr 5e-4 (``vc.f_loss / g_loss``).
 
-MARL-TRANS: PPO (clip 0.2, GAE) on the rollout of one episode of every env; actor and value
-share the encoder and the attention over received messages; Gaussian policy on the pre-squash
-outputs (vc: s only; base: theta and s).
+MARL-TRANS (PPO): ppo.py.
 """
 from __future__ import annotations
 
 import copy
-import math
 from typing import Dict, List, Optional
 
 import torch
@@ -320,124 +317,9 @@ class OffPolicyLearner:
         return la.item()
 
 
-class PPOLearner:
-    """MARL-TRANS: PPO with attention over received messages (per team, shared weights)."""
-
-    def __init__(self, cfg: TrainConfig, spec: EnvSpec, policy: Policy,
-                 generator: Optional[torch.Generator] = None) -> None:
-        self.cfg, self.spec, self.policy = cfg, spec, policy
-        self.gen = generator
-        self.buffer = ReplayBuffer(max(cfg.buffer_size // 4, cfg.num_envs * cfg.max_steps * 2),
-                                   cfg.num_envs, generator, policy.device)
-        self.opts = {ti: torch.optim.Adam(params_of(t.encoder, t.attn, t.actor, t.critic,
-                                                    t.log_std), lr=cfg.ppo_lr)
-                     for ti, t in enumerate(policy.teams)}
-        self.fg = FGTrainer(cfg, spec, policy)
-        self.rollout_len = 0
-        self.n_updates = 0
-
-    def state_dict(self) -> dict:
-        return {"opts": _opts_state(self.opts), "fg_opts": _opts_state(self.fg.opts),
-                "n_updates": self.n_updates}
-
-    def load_state_dict(self, d: dict) -> None:
-        _load_opts(self.opts, d["opts"])
-        _load_opts(self.fg.opts, d["fg_opts"])
-        self.n_updates = d["n_updates"]
-
-    def set_lr_scale(self, scale: float) -> None:
-        _scale_lr(self.opts, self.cfg.ppo_lr * scale)
-        _scale_lr(self.fg.opts, self.cfg.lr_fg * scale)
-
-    def record(self, obs, act_info, reward, prev_reward, done, state=None,
-               final: bool = False) -> None:
-        """A transition, or (final) the observation after the episode's time limit, whose
-        value V(s_T) bootstraps the last step (a truncation, not a terminal state).
-        """
-        _add_row(self.buffer, obs, act_info, reward, prev_reward, done, state, final,
-                 u=act_info["u"], logp=act_info["logp"], value=act_info["value"])
-        if final:
-            self._last_done = True
-        else:
-            self.rollout_len += 1
-            self._last_done = False
-
-    def on_step(self, iteration: int, env_steps: int) -> Optional[Dict[str, float]]:
-        if not (self.rollout_len > 0 and self._last_done):
-            return None
-        out = self.update()
-        for _ in range(max(1, self.rollout_len // 4)):
-            out.update(self.fg.update(self.buffer))
-        self.rollout_len = 0
-        return out
-
-    def update(self) -> Dict[str, float]:
-        cfg, buf = self.cfg, self.buffer
-        n_t, b = self.rollout_len, cfg.num_envs
-        rows = buf.last_rows(n_t + 1)          # the rollout's transitions, then its final row
-        final_row, rows = rows[-1], rows[:-1]
-        d = buf.data
-        out: Dict[str, float] = {}
-        for ti, team in enumerate(self.policy.teams):
-            sel = team.agents
-            n = len(sel)
-            dev = self.policy.device  # the rollout lives in the CPU replay; PPO runs on dev
-            rew = d["reward"][rows][:, :, sel].to(dev)                  # [T, B, n]
-            val = d["value"][rows][:, :, sel].to(dev)
-            v_final = d["value"][final_row][:, sel].to(dev)            # [B, n] V(s_T)
-            adv = torch.zeros_like(rew)
-            last = torch.zeros(b, n, device=dev)
-            # GAE over one episode; its end is a time limit, so the last step bootstraps
-            # from V(s_T) (no state of these tasks is terminal).
-            for t in reversed(range(n_t)):
-                nv = val[t + 1] if t + 1 < n_t else v_final
-                delta = rew[t] + cfg.gamma * nv - val[t]
-                last = delta + cfg.gamma * cfg.ppo_lambda * last
-                adv[t] = last
-            ret = adv + val
-            flat = n_t * b
-            r_idx = rows[:, None].expand(n_t, b).reshape(-1)
-            e_idx = torch.arange(b)[None].expand(n_t, b).reshape(-1)
-            adv_f, ret_f = adv.reshape(flat, n), ret.reshape(flat, n)
-            adv_f = (adv_f - adv_f.mean()) / (adv_f.std() + 1e-8)
-            old_logp = d["logp"][rows][:, :, sel].reshape(flat, n).to(dev)
-            u_old = d["u"][rows][:, :, sel].reshape(flat, n, 2)[..., :team.n_act].to(dev)
-            th_old = d["theta_rel"][rows][:, :, sel].reshape(flat, n).to(dev)
-            steps_old = d["steps"][rows].reshape(flat).to(dev)
-            opt = self.opts[ti]
-            for _ in range(cfg.ppo_epochs):
-                perm = torch.randperm(flat, generator=self.gen)
-                for start in range(0, flat, cfg.ppo_minibatch):
-                    mb = perm[start:start + cfg.ppo_minibatch]
-                    o = buf.obs(r_idx[mb], e_idx[mb])
-                    si, st, cm = obs_vectors(o, None, self.spec.n_agents)
-                    x, _ = team.features(si[:, sel], st[:, sel], cm[:, sel])
-                    inp = team.actor_input(x, th_old[mb] if team.method == "vc" else None,
-                                           history_valid(steps_old[mb], self.spec.history))
-                    mean = team.actor(inp)
-                    std = team.log_std.exp()
-                    logp = (-((u_old[mb] - mean) ** 2) / (2 * std ** 2) - team.log_std
-                            - 0.5 * math.log(2 * math.pi)).sum(-1)
-                    ratio = torch.exp(logp - old_logp[mb])
-                    a_mb = adv_f[mb]
-                    lp = -torch.min(ratio * a_mb, ratio.clamp(1 - cfg.ppo_clip,
-                                                              1 + cfg.ppo_clip) * a_mb).mean()
-                    v = team.critic(inp).squeeze(-1)
-                    lv = ((v - ret_f[mb]) ** 2).mean()
-                    ent = (team.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
-                    loss = lp + 0.5 * lv - cfg.ppo_entropy * ent
-                    opt.zero_grad()
-                    loss.backward()
-                    nn.utils.clip_grad_norm_(params_of(team.encoder, team.attn, team.actor,
-                                                       team.critic, team.log_std), 0.5)
-                    opt.step()
-            out[f"policy_loss{ti}"], out[f"value_loss{ti}"] = lp.item(), lv.item()
-        self.n_updates += 1
-        return out
-
-
 def make_learner(cfg: TrainConfig, spec: EnvSpec, policy: Policy,
                  generator: Optional[torch.Generator] = None):
     if cfg.algo == "marl_trans":
+        from .ppo import PPOLearner  # ppo.py builds on this module's helpers
         return PPOLearner(cfg, spec, policy, generator)
     return OffPolicyLearner(cfg, spec, policy, generator)

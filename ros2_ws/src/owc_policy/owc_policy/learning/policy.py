@@ -68,7 +68,13 @@ class TeamModel(nn.Module):
         self.actor = MLP(self.agent_dim + extra, self.n_act, cfg.mlp_hidden, cfg.mlp_layers)
         if cfg.algo == "marl_trans":
             self.log_std = nn.Parameter(torch.full((self.n_act,), -0.5))
-            self.critic = MLP(self.agent_dim + extra, 1, cfg.mlp_hidden, cfg.mlp_layers)
+            if cfg.ppo_value == "state":  # V(true state, t / T) -> one value per team agent
+                if spec.world_state_dim < 1:
+                    raise ValueError("ppo_value 'state' needs EnvSpec.world_state_dim")
+                self.critic = MLP(spec.world_state_dim + 1, len(agents), cfg.mlp_hidden,
+                                  cfg.mlp_layers)
+            else:                         # a value head on the actor's input
+                self.critic = MLP(self.agent_dim + extra, 1, cfg.mlp_hidden, cfg.mlp_layers)
         elif cfg.algo == "ddpg":
             self.critic = Critic(self.agent_dim + 3, 1, cfg.mlp_hidden, cfg.mlp_layers)
         elif cfg.critic_input == "state":  # centralised, asymmetric: true state + all actions
@@ -417,7 +423,8 @@ class Policy(nn.Module):
                     mean.shape, generator=generator).to(dev)
                 logp[:, sel] = (-((pre - mean) ** 2) / (2 * std ** 2) - team.log_std
                                 - 0.5 * math.log(2 * math.pi)).sum(-1)
-                value[:, sel] = team.critic(team.actor_input(x, th, valid)).squeeze(-1)
+                if self.cfg.ppo_value == "shared":  # 'state': the learner computes V
+                    value[:, sel] = team.critic(team.actor_input(x, th, valid)).squeeze(-1)
                 u = pre.clamp(-1, 1)
             else:
                 u = mean
