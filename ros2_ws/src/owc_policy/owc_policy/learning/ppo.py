@@ -69,7 +69,8 @@ class ReturnNorm:
 def state_value(team: TeamModel, state: torch.Tensor, steps: torch.Tensor,
                 max_steps: int) -> torch.Tensor:
     """The ``state`` value net: state [.., S], steps [..] since reset -> [.., n_team]
-    (normalised units, ReturnNorm)."""
+    (normalised units, ReturnNorm).
+    """
     t = (steps.to(state.dtype) / max_steps)[..., None]
     return team.critic(torch.cat([state, t], -1))
 
@@ -177,48 +178,63 @@ class PPOLearner:
         self.n_updates += 1
         return out
 
+    def _batch(self, team: TeamModel, rows: torch.Tensor, adv: torch.Tensor,
+               ret: torch.Tensor) -> Dict[str, torch.Tensor]:
+        """The rollout (adv, ret [T, B, n]) flattened to [T*B, ..] for minibatches."""
+        d, dev, sel = self.buffer.data, self.policy.device, team.agents
+        n_t, b, n = adv.shape
+        flat = n_t * b
+        adv_f = adv.reshape(flat, n)
+        out = {"row": rows[:, None].expand(n_t, b).reshape(-1),
+               "env": torch.arange(b)[None].expand(n_t, b).reshape(-1),
+               "adv": (adv_f - adv_f.mean()) / (adv_f.std() + 1e-8), "ret": ret.reshape(flat, n),
+               "logp": d["logp"][rows][:, :, sel].reshape(flat, n).to(dev),
+               "u": d["u"][rows][:, :, sel].reshape(flat, n, 2)[..., :team.n_act].to(dev),
+               "theta_rel": d["theta_rel"][rows][:, :, sel].reshape(flat, n).to(dev),
+               "steps": d["steps"][rows].reshape(flat).to(dev)}
+        if self.state_value:
+            out["state"] = d["state"][rows].reshape(flat, -1).to(dev)
+        return out
+
+    def losses(self, team: TeamModel, batch: Dict[str, torch.Tensor], mb: torch.Tensor):
+        """(clipped policy loss, value loss, entropy) of the minibatch ``mb`` of ``batch``."""
+        cfg = self.cfg
+        sel = team.agents
+        o = self.buffer.obs(batch["row"][mb], batch["env"][mb])
+        si, st, cm = obs_vectors(o, None, self.spec.n_agents)
+        x, _ = team.features(si[:, sel], st[:, sel], cm[:, sel])
+        steps = batch["steps"][mb]
+        inp = team.actor_input(x, batch["theta_rel"][mb] if team.method == "vc" else None,
+                               history_valid(steps, self.spec.history))
+        mean = team.actor(inp)
+        std = team.log_std.exp()
+        logp = (-((batch["u"][mb] - mean) ** 2) / (2 * std ** 2) - team.log_std
+                - 0.5 * math.log(2 * math.pi)).sum(-1)
+        ratio = torch.exp(logp - batch["logp"][mb])
+        a_mb = batch["adv"][mb]
+        lp = -torch.min(ratio * a_mb, ratio.clamp(1 - cfg.ppo_clip, 1 + cfg.ppo_clip)
+                        * a_mb).mean()
+        if self.state_value:
+            v = state_value(team, batch["state"][mb], steps, cfg.max_steps)
+        else:
+            v = team.critic(inp).squeeze(-1)
+        lv = ((v - batch["ret"][mb]) ** 2).mean()
+        ent = (team.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
+        return lp, lv, ent
+
     def _epochs(self, ti: int, team: TeamModel, rows: torch.Tensor, adv: torch.Tensor,
                 ret: torch.Tensor) -> Dict[str, float]:
         """ppo_epochs passes of minibatches over the rollout (adv, ret [T, B, n])."""
-        cfg, buf, d, dev = self.cfg, self.buffer, self.buffer.data, self.policy.device
-        sel, n = team.agents, len(team.agents)
-        n_t, b = adv.shape[:2]
-        flat = n_t * b
-        r_idx = rows[:, None].expand(n_t, b).reshape(-1)
-        e_idx = torch.arange(b)[None].expand(n_t, b).reshape(-1)
-        adv_f, ret_f = adv.reshape(flat, n), ret.reshape(flat, n)
-        adv_f = (adv_f - adv_f.mean()) / (adv_f.std() + 1e-8)
-        old_logp = d["logp"][rows][:, :, sel].reshape(flat, n).to(dev)
-        u_old = d["u"][rows][:, :, sel].reshape(flat, n, 2)[..., :team.n_act].to(dev)
-        th_old = d["theta_rel"][rows][:, :, sel].reshape(flat, n).to(dev)
-        steps_old = d["steps"][rows].reshape(flat).to(dev)
-        state_old = d["state"][rows].reshape(flat, -1).to(dev) if self.state_value else None
+        cfg = self.cfg
+        batch = self._batch(team, rows, adv, ret)
+        flat = batch["row"].shape[0]
         actor_params = params_of(team.encoder, team.attn, team.actor, team.log_std)
         value_params = params_of(team.critic)
         opt = self.opts[ti]
         for _ in range(cfg.ppo_epochs):
             perm = torch.randperm(flat, generator=self.gen)
             for start in range(0, flat, cfg.ppo_minibatch):
-                mb = perm[start:start + cfg.ppo_minibatch]
-                o = buf.obs(r_idx[mb], e_idx[mb])
-                si, st, cm = obs_vectors(o, None, self.spec.n_agents)
-                x, _ = team.features(si[:, sel], st[:, sel], cm[:, sel])
-                inp = team.actor_input(x, th_old[mb] if team.method == "vc" else None,
-                                       history_valid(steps_old[mb], self.spec.history))
-                mean = team.actor(inp)
-                std = team.log_std.exp()
-                logp = (-((u_old[mb] - mean) ** 2) / (2 * std ** 2) - team.log_std
-                        - 0.5 * math.log(2 * math.pi)).sum(-1)
-                ratio = torch.exp(logp - old_logp[mb])
-                a_mb = adv_f[mb]
-                lp = -torch.min(ratio * a_mb, ratio.clamp(1 - cfg.ppo_clip,
-                                                          1 + cfg.ppo_clip) * a_mb).mean()
-                if self.state_value:
-                    v = state_value(team, state_old[mb], steps_old[mb], cfg.max_steps)
-                else:
-                    v = team.critic(inp).squeeze(-1)
-                lv = ((v - ret_f[mb]) ** 2).mean()
-                ent = (team.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
+                lp, lv, ent = self.losses(team, batch, perm[start:start + cfg.ppo_minibatch])
                 loss = lp + 0.5 * lv - cfg.ppo_entropy * ent
                 opt.zero_grad()
                 loss.backward()
