@@ -13,6 +13,7 @@ from owc_policy.learning.fg_train import params_of
 from owc_policy.learning.learners import make_learner, record_step
 from owc_policy.learning.policy import Policy, wrap
 from owc_policy.learning.ppo import ReturnNorm, state_value
+from owc_policy.learning.train import train
 from owc_sim.core import make_env
 
 SMALL = dict(algo="marl_trans", method="base", comm="full", mlp_hidden=256, conv_filters=8,
@@ -140,3 +141,14 @@ def test_checkpoint_without_ppo_value_loads_with_the_shared_head(tmp_path):
     ckpt.save(tmp_path / "m", TrainConfig(**{**SMALL, "algo": "maddpg", "ppo_value": "shared"}),
               policy.spec, mpol)
     assert ckpt.load(tmp_path / "m", expected_cfg=mcfg)[0].algo == "maddpg"
+
+
+def test_metrics_noise_is_the_learned_policy_std(tmp_path):
+    # MARL-TRANS explores with its own learned std, not the off-policy noise schedule
+    cfg = TrainConfig(**{**SMALL, "mlp_hidden": 32}, steps=320, log_every=160,
+                      save_every=320, eval_every=0, runs_dir=str(tmp_path))
+    train(cfg, final_eval_episodes=0)
+    last = (tmp_path / cfg.run_name / "metrics.csv").read_text().splitlines()[-1].split(",")
+    policy = ckpt.load_policy(tmp_path / cfg.run_name / "checkpoint")
+    std = float(policy.teams[0].log_std.exp().mean())
+    assert abs(float(last[6]) - std) < 1e-4 and abs(std - cfg.expl_noise_final) > 0.1

@@ -200,7 +200,7 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
             row = {"env_steps": env_steps, "episodes": episodes, "wall_s": round(wall, 2),
                    "steps_per_s": round(env_steps / max(wall, 1e-6), 1),
                    "ep_return": _mean(recent_ret[-10:]), "success": _mean(recent_succ[-10:]),
-                   "noise": round(policy.noise_std, 4)}
+                   "noise": round(exploration_std(policy), 4)}
             if cfg.eval_every and env_steps >= next_eval:
                 next_eval += cfg.eval_every
                 kept = policy.episode_state()  # evaluate resets it; training may be
@@ -230,6 +230,17 @@ def train(cfg: TrainConfig, resume: bool = False, final_eval_episodes: int = 100
         summary["eval"] = evaluate(policy, cfg, final_eval_episodes, seed=10_000 + cfg.seed)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def exploration_std(policy: Policy) -> float:
+    """metrics.csv's ``noise``: the Gaussian noise std of the off-policy learners'
+    exploration (its schedule), or MARL-TRANS's learned policy std (mean over teams and
+    action outputs), in [-1, 1] action units.
+    """
+    if policy.cfg.algo != "marl_trans":
+        return float(policy.noise_std)
+    stds = [float(t.log_std.detach().exp().mean()) for t in policy.teams]
+    return sum(stds) / len(stds)
 
 
 def resolve_device(name: str) -> torch.device:
