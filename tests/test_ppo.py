@@ -150,5 +150,5 @@ def test_metrics_noise_is_the_learned_policy_std(tmp_path):
     train(cfg, final_eval_episodes=0)
     last = (tmp_path / cfg.run_name / "metrics.csv").read_text().splitlines()[-1].split(",")
     policy = ckpt.load_policy(tmp_path / cfg.run_name / "checkpoint")
-    std = float(policy.teams[0].log_std.exp().mean())
+    std = float(policy.teams[0].log_std.detach().exp().mean())
     assert abs(float(last[6]) - std) < 1e-4 and abs(std - cfg.expl_noise_final) > 0.1
