@@ -58,7 +58,8 @@ def gradient_norms(cfg: TrainConfig, updates: int):
     ret = torch.zeros_like(rew)                # discounted returns, about -10 to -18
     for t in reversed(range(cfg.max_steps)):
         ret[t] = rew[t] + cfg.gamma * (ret[t + 1] if t + 1 < cfg.max_steps else 0)
-    batch = learner._batch(team, rows[:-1], ret - val, ret)
+    target = learner.value_norm[0].normalize(ret) if cfg.ppo_value_norm else ret
+    batch = learner._batch(team, rows[:-1], ret - val, target)
     lp, lv, _ = learner.losses(team, batch, torch.arange(64))
     params = params_of(team.encoder, team.attn, team.actor)
 
@@ -68,16 +69,20 @@ def gradient_norms(cfg: TrainConfig, updates: int):
     return norm(lp), norm(0.5 * lv)
 
 
-def test_state_value_leaves_the_actor_to_the_policy_gradient():
+def test_value_gradient_no_longer_drowns_the_policy_gradient():
     # A value head sharing the encoder regresses returns of about -18 (simple_spread,
     # gamma 0.9): its gradient in the shared weights dwarfs the policy's, and one clip of
     # 0.5 over both scaled the policy gradient by ~0.005 (value 107-121 against policy
     # 0.14-0.24 at the first updates of MARL-TRANS Full base). MAPPO's state value is a
     # network of its own.
-    p_shared, v_shared = gradient_norms(TrainConfig(**SMALL, ppo_value="shared"), 3)
+    p_shared, v_shared = gradient_norms(TrainConfig(**SMALL, ppo_value="shared",
+                                                    ppo_value_norm=False), 3)
     assert v_shared > 5 * p_shared > 0      # the defect, as it was (3.8 against 0.27 here)
     p_state, v_state = gradient_norms(TrainConfig(**SMALL, ppo_value="state"), 3)
     assert p_state > 0 and v_state == 0.0
+    # normalised targets (ppo_value_norm) keep a shared head's gradient at the policy's scale
+    p_norm, v_norm = gradient_norms(TrainConfig(**SMALL, ppo_value="shared"), 3)
+    assert 0 < v_norm < p_norm              # 0.04 against 0.28 here
 
 
 def test_state_value_reads_the_stored_state_and_bootstraps_the_time_limit():
@@ -128,11 +133,11 @@ def test_checkpoint_without_ppo_value_loads_with_the_shared_head(tmp_path):
     d = ckpt.save(tmp_path / "old", cfg, policy.spec, policy)
     blob = torch.load(d / ckpt.FILE, weights_only=False)
     old = json.loads(blob["config"])
-    del old["ppo_value"]                                  # as written before 2026-12-24 #13
+    del old["ppo_value"], old["ppo_value_norm"]          # as written before 2026-12-24 #13
     blob["config"] = json.dumps(old)
     torch.save(blob, d / ckpt.FILE)
     loaded, _, _, _ = ckpt.load(d)
-    assert loaded.ppo_value == "shared"
+    assert loaded.ppo_value == "shared" and loaded.ppo_value_norm is False
     with pytest.raises(ckpt.CheckpointError, match="ppo_value"):
         ckpt.load(d, expected_cfg=TrainConfig(**SMALL))   # today's default: state
     # an off-policy run of that time resumes under today's default (no PPO value in it)

@@ -384,6 +384,10 @@ class TrainConfig(World):
     loss's gradient norm was 107-121 and the policy loss's 0.14-0.24, so the joint clip at
     0.5 scaled the policy gradient by ~0.005 and PPO without f / g did not learn theta
     (Full base 3.2 %, results/README.md)."""
+    ppo_value_norm: bool = True
+    """Ours: the value function regresses its GAE returns normalised by a running mean / std
+    (ppo.ReturnNorm, MAPPO's ValueNorm) and V is read back in return units for GAE, so its
+    loss and gradient do not scale with the returns' size (about -18 on simple_spread)."""
     # ---- logging / checkpoints -------------------------------------------------------
     eval_every: int = 50_000
     """Env steps between deterministic evaluations during training (the learning curve:
@@ -478,7 +482,8 @@ class TrainConfig(World):
 # g_cone_deg).
 ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": False,
                "vc_score": "map", "vc_memory": 1, "explore_clipped": False,
-               "fg_lstm_state": False, "ppo_value": "shared"}
+               "fg_lstm_state": False, "ppo_value": "shared",
+               "ppo_value_norm": False}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them.

@@ -7,10 +7,12 @@ only, base theta and s) is shared by a team's agents. Its value function
 
 - ``state`` (MAPPO, Yu et al. 2022): V(true world state, t / max_steps) -> one value per
   team agent, a network of its own with its own gradient clip, regressed on GAE returns
-  normalised by a running mean / std (ReturnNorm, MAPPO's ValueNorm). The values of a
-  rollout are computed here from the states the replay stores, since acting has no state.
+  (TrainConfig.ppo_value_norm) normalised by a running mean / std (ReturnNorm, MAPPO's
+  ValueNorm). The values of a rollout are computed here from the states the replay stores,
+  since acting has no state.
 - ``shared``: a value head on the actor's input (sharing the encoder and the attention),
-  the values recorded while acting, one clip over both losses.
+  the values recorded while acting, one clip over both losses; with ``ppo_value_norm`` its
+  targets are normalised the same way.
 """
 from __future__ import annotations
 
@@ -138,14 +140,15 @@ class PPOLearner:
                 final_row: torch.Tensor):
         """V of the rollout's rows [T, B, n] and of its final row [B, n], in return units."""
         d, sel, dev = self.buffer.data, team.agents, self.policy.device
-        if not self.state_value:
-            return (d["value"][rows][:, :, sel].to(dev),
-                    d["value"][final_row][:, sel].to(dev))
         both = torch.cat([rows, final_row.reshape(1)])
-        with torch.no_grad():
-            v = state_value(team, d["state"][both].to(dev), d["steps"][both].to(dev),
-                            self.cfg.max_steps)
-        v = self.value_norm[ti].denormalize(v)
+        if self.state_value:
+            with torch.no_grad():
+                v = state_value(team, d["state"][both].to(dev), d["steps"][both].to(dev),
+                                self.cfg.max_steps)
+        else:                             # recorded while acting, with these weights
+            v = d["value"][both][:, :, sel].to(dev)
+        if self.cfg.ppo_value_norm:
+            v = self.value_norm[ti].denormalize(v)
         return v[:-1], v[-1]
 
     def update(self) -> Dict[str, float]:
@@ -171,7 +174,7 @@ class PPOLearner:
                 last = delta + cfg.gamma * cfg.ppo_lambda * last
                 adv[t] = last
             ret = adv + val
-            if self.state_value:
+            if cfg.ppo_value_norm:
                 self.value_norm[ti].update(ret)
                 ret = self.value_norm[ti].normalize(ret)
             out.update(self._epochs(ti, team, rows, adv, ret))
