@@ -75,13 +75,14 @@ def test_value_gradient_no_longer_drowns_the_policy_gradient():
     # 0.5 over both scaled the policy gradient by ~0.005 (value 107-121 against policy
     # 0.14-0.24 at the first updates of MARL-TRANS Full base). MAPPO's state value is a
     # network of its own.
-    p_shared, v_shared = gradient_norms(TrainConfig(**SMALL, ppo_value="shared",
-                                                    ppo_value_norm=False), 3)
+    p_shared, v_shared = gradient_norms(TrainConfig(**SMALL, ppo_value="shared"), 3)
     assert v_shared > 5 * p_shared > 0      # the defect, as it was (3.8 against 0.27 here)
-    p_state, v_state = gradient_norms(TrainConfig(**SMALL, ppo_value="state"), 3)
+    p_state, v_state = gradient_norms(TrainConfig(**SMALL, ppo_value="state",
+                                                  ppo_value_norm=True), 3)
     assert p_state > 0 and v_state == 0.0
     # normalised targets (ppo_value_norm) keep a shared head's gradient at the policy's scale
-    p_norm, v_norm = gradient_norms(TrainConfig(**SMALL, ppo_value="shared"), 3)
+    p_norm, v_norm = gradient_norms(TrainConfig(**SMALL, ppo_value="shared",
+                                                ppo_value_norm=True), 3)
     assert 0 < v_norm < p_norm              # 0.04 against 0.28 here
 
 
@@ -103,7 +104,7 @@ def test_state_value_reads_the_stored_state_and_bootstraps_the_time_limit():
 
 
 def test_state_value_update_normalises_targets_and_resumes_its_statistics():
-    cfg = TrainConfig(**SMALL, ppo_value="state")
+    cfg = TrainConfig(**SMALL, ppo_value="state", ppo_value_norm=True)
     policy, learner = rollout(cfg)
     out = learner.update()
     mean, std = learner.value_norm[0].stats()
@@ -139,11 +140,11 @@ def test_checkpoint_without_ppo_value_loads_with_the_shared_head(tmp_path):
     loaded, _, _, _ = ckpt.load(d)
     assert loaded.ppo_value == "shared" and loaded.ppo_value_norm is False
     with pytest.raises(ckpt.CheckpointError, match="ppo_value"):
-        ckpt.load(d, expected_cfg=TrainConfig(**SMALL))   # today's default: state
-    # an off-policy run of that time resumes under today's default (no PPO value in it)
+        ckpt.load(d, expected_cfg=TrainConfig(**SMALL, ppo_value="state"))
+    # ppo_value shapes only MARL-TRANS: an off-policy run trained with another value resumes
     mcfg = TrainConfig(**{**SMALL, "algo": "maddpg"})
     mpol = Policy(mcfg, policy.spec)
-    ckpt.save(tmp_path / "m", TrainConfig(**{**SMALL, "algo": "maddpg", "ppo_value": "shared"}),
+    ckpt.save(tmp_path / "m", TrainConfig(**{**SMALL, "algo": "maddpg", "ppo_value": "state"}),
               policy.spec, mpol)
     assert ckpt.load(tmp_path / "m", expected_cfg=mcfg)[0].algo == "maddpg"
 

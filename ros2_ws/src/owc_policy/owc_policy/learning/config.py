@@ -372,22 +372,27 @@ class TrainConfig(World):
     ppo_lr: float = 3e-4
     """Ours: PPO Adam lr. Paper's 1e-3 is for the DDPG family; PPO with 5x256 MLPs is
     unstable there."""
-    ppo_value: str = "state"
-    """Ours: MARL-TRANS's value function. ``state`` = MAPPO's recipe (Yu et al. 2022): a
-    centralised V on the true world state (``BatchedEnv.state()``) and the episode's step
-    fraction t / max_steps (the 20-step limit is a truncation, Pardo et al. 2018), one
-    value per team agent, a network of its own with its own gradient clip, trained on
-    targets normalised by a running mean / std (MAPPO's ValueNorm); the actor still sees
-    only its scans and messages. ``shared`` = a value head on the actor's input, sharing
-    the conv encoder and the attention, one gradient clip over both losses (before
-    2026-12-24 #13). Measured at the first updates of Full base (`shared`): the value
-    loss's gradient norm was 107-121 and the policy loss's 0.14-0.24, so the joint clip at
-    0.5 scaled the policy gradient by ~0.005 and PPO without f / g did not learn theta
-    (Full base 3.2 %, results/README.md)."""
-    ppo_value_norm: bool = True
+    ppo_value: str = "shared"
+    """Ours: MARL-TRANS's value function. ``shared`` = a value head on the actor's input,
+    sharing the conv encoder and the attention, one gradient clip (0.5) over both losses.
+    ``state`` = MAPPO's (Yu et al. 2022): a centralised V on the true world state
+    (``BatchedEnv.state()``) and the episode's step fraction t / max_steps (the 20-step
+    limit is a truncation, Pardo et al. 2018), one value per team agent, a network of its
+    own with its own clip; the actor still sees only its scans and messages. Why it was
+    tried: with ``shared`` the value loss's gradient norm was 107-121 against the policy
+    loss's 0.14-0.24 at the first updates of Full base, so the encoder learns what the
+    value needs and the joint clip scales the policy gradient by ~0.005. Measured (seed 0,
+    10K episodes, results/ablation_ppo_value.md): ``state`` lifts Full base from 3.2 to
+    7.5 % (paper 53) but drops Full + vc from 59.1 to 52.7 % (paper 72), so ``shared``
+    stays (a guess at why, not measured: the value regression also trains the encoder's
+    features). Those ``state`` runs had ``ppo_value_norm`` on."""
+    ppo_value_norm: bool = False
     """Ours: the value function regresses its GAE returns normalised by a running mean / std
     (ppo.ReturnNorm, MAPPO's ValueNorm) and V is read back in return units for GAE, so its
-    loss and gradient do not scale with the returns' size (about -18 on simple_spread)."""
+    loss and gradient do not scale with the returns' size (about -18 on simple_spread; with
+    ``shared`` the value's gradient in the encoder falls below the policy's,
+    tests/test_ppo.py). On in the ``state`` runs above; with ``shared``:
+    results/ablation_ppo_value.md (partial runs)."""
     # ---- logging / checkpoints -------------------------------------------------------
     eval_every: int = 50_000
     """Env steps between deterministic evaluations during training (the learning curve:
