@@ -31,35 +31,10 @@ from owc_sim.core.env import state_positions
 from .config import TrainConfig
 from .features import EnvSpec, obs_vectors
 from .fg_train import FGTrainer, params_of
+from .learner_state import add_row, load_opts, opts_state, scale_lr
 from .policy import Policy, TeamModel, clip_s_output, critic_action, history_valid, squash
+from .ppo import PPOLearner
 from .replay import ReplayBuffer
-
-
-def _opts_state(opts: Dict[int, torch.optim.Optimizer]) -> dict:
-    """Optimiser states per team index, for a checkpoint."""
-    return {k: v.state_dict() for k, v in opts.items()}
-
-
-def _load_opts(opts: Dict[int, torch.optim.Optimizer], saved: dict) -> None:
-    """Inverse of _opts_state (a checkpoint's JSON keys may be strings)."""
-    for k, v in saved.items():
-        opts[int(k)].load_state_dict(v)
-
-
-def _scale_lr(opts: Dict[int, torch.optim.Optimizer], lr: float) -> None:
-    for opt in opts.values():
-        for group in opt.param_groups:
-            group["lr"] = lr
-
-
-def _add_row(buf: ReplayBuffer, obs, act_info: dict, reward, prev_reward, done, state,
-             final: bool, **extra) -> None:
-    """One replay row of what every learner stores (plus its own ``extra`` fields)."""
-    if state is not None:
-        extra["state"] = state
-    buf.add(obs, act_info["theta_rel"], act_info["s"], act_info["bins"], reward, prev_reward,
-            done, final=final, bins_greedy=act_info["bins_greedy"], steps=act_info["steps"],
-            **extra)
 
 
 def record_step(learner, policy: Policy, obs, act_info: dict, reward, prev_reward, done,
@@ -112,23 +87,23 @@ class OffPolicyLearner:
     # -- state for checkpoints ------------------------------------------------------------
     def state_dict(self) -> dict:
         return {"target": self.target.state_dict(),
-                "critic_opts": _opts_state(self.critic_opts),
-                "actor_opts": _opts_state(self.actor_opts),
-                "fg_opts": _opts_state(self.fg.opts),
+                "critic_opts": opts_state(self.critic_opts),
+                "actor_opts": opts_state(self.actor_opts),
+                "fg_opts": opts_state(self.fg.opts),
                 "n_updates": self.n_updates}
 
     def load_state_dict(self, d: dict) -> None:
         self.target.load_state_dict(d["target"])
-        _load_opts(self.critic_opts, d["critic_opts"])
-        _load_opts(self.actor_opts, d["actor_opts"])
-        _load_opts(self.fg.opts, d["fg_opts"])
+        load_opts(self.critic_opts, d["critic_opts"])
+        load_opts(self.actor_opts, d["actor_opts"])
+        load_opts(self.fg.opts, d["fg_opts"])
         self.n_updates = d["n_updates"]
 
     def set_lr_scale(self, scale: float) -> None:
         """Learning rates = scale x their configured value (TrainConfig.lr_decay)."""
-        _scale_lr(self.critic_opts, self.cfg.lr_critic * scale)
-        _scale_lr(self.actor_opts, self.cfg.lr_actor * scale)
-        _scale_lr(self.fg.opts, self.cfg.lr_fg * scale)
+        scale_lr(self.critic_opts, self.cfg.lr_critic * scale)
+        scale_lr(self.actor_opts, self.cfg.lr_actor * scale)
+        scale_lr(self.fg.opts, self.cfg.lr_fg * scale)
 
     # -- data -----------------------------------------------------------------------------
     def record(self, obs, act_info, reward, prev_reward, done, state=None,
@@ -137,8 +112,8 @@ class OffPolicyLearner:
         episode's last step: a next state only, see replay.py). state [B, S]: the true world
         state of obs (BatchedEnv.state(); for the state critic).
         """
-        _add_row(self.buffer, obs, act_info, reward, prev_reward, done, state, final,
-                 rnn=act_info.get("rnn_in"))
+        add_row(self.buffer, obs, act_info, reward, prev_reward, done, state, final,
+                rnn=act_info.get("rnn_in"))
 
     def ready(self) -> bool:
         return self.buffer.size * self.cfg.num_envs >= min(self.cfg.learning_starts,
@@ -320,6 +295,5 @@ class OffPolicyLearner:
 def make_learner(cfg: TrainConfig, spec: EnvSpec, policy: Policy,
                  generator: Optional[torch.Generator] = None):
     if cfg.algo == "marl_trans":
-        from .ppo import PPOLearner  # ppo.py builds on this module's helpers
         return PPOLearner(cfg, spec, policy, generator)
     return OffPolicyLearner(cfg, spec, policy, generator)

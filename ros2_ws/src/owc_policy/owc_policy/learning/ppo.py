@@ -25,7 +25,7 @@ from torch import nn
 from .config import TrainConfig
 from .features import EnvSpec, obs_vectors
 from .fg_train import FGTrainer, params_of
-from .learners import _add_row, _load_opts, _opts_state, _scale_lr
+from .learner_state import add_row, load_opts, opts_state, scale_lr
 from .policy import Policy, TeamModel, history_valid
 from .replay import ReplayBuffer
 
@@ -96,20 +96,20 @@ class PPOLearner:
         self.n_updates = 0
 
     def state_dict(self) -> dict:
-        return {"opts": _opts_state(self.opts), "fg_opts": _opts_state(self.fg.opts),
+        return {"opts": opts_state(self.opts), "fg_opts": opts_state(self.fg.opts),
                 "n_updates": self.n_updates,
                 "value_norm": {ti: n.state_dict() for ti, n in self.value_norm.items()}}
 
     def load_state_dict(self, d: dict) -> None:
-        _load_opts(self.opts, d["opts"])
-        _load_opts(self.fg.opts, d["fg_opts"])
+        load_opts(self.opts, d["opts"])
+        load_opts(self.fg.opts, d["fg_opts"])
         self.n_updates = d["n_updates"]
         for ti, saved in d.get("value_norm", {}).items():  # absent before ppo_value
             self.value_norm[int(ti)].load_state_dict(saved)
 
     def set_lr_scale(self, scale: float) -> None:
-        _scale_lr(self.opts, self.cfg.ppo_lr * scale)
-        _scale_lr(self.fg.opts, self.cfg.lr_fg * scale)
+        scale_lr(self.opts, self.cfg.ppo_lr * scale)
+        scale_lr(self.fg.opts, self.cfg.lr_fg * scale)
 
     def record(self, obs, act_info, reward, prev_reward, done, state=None,
                final: bool = False) -> None:
@@ -119,8 +119,8 @@ class PPOLearner:
         if self.state_value and state is None:
             raise ValueError("ppo_value 'state' needs the true state of every row "
                              "(record(..., state=env.state()))")
-        _add_row(self.buffer, obs, act_info, reward, prev_reward, done, state, final,
-                 u=act_info["u"], logp=act_info["logp"], value=act_info["value"])
+        add_row(self.buffer, obs, act_info, reward, prev_reward, done, state, final,
+                u=act_info["u"], logp=act_info["logp"], value=act_info["value"])
         if final:
             self._last_done = True
         else:
