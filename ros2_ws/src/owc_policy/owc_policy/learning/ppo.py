@@ -5,14 +5,14 @@ One rollout = one episode of every env (num_envs x max_steps transitions per age
 only, base theta and s) is shared by a team's agents. Its value function
 (TrainConfig.ppo_value):
 
+- ``shared`` (the default): a value head on the actor's input (sharing the encoder and the
+  attention), the values recorded while acting, one clip over both losses.
 - ``state`` (MAPPO, Yu et al. 2022): V(true world state, t / max_steps) -> one value per
-  team agent, a network of its own with its own gradient clip, regressed on GAE returns
-  (TrainConfig.ppo_value_norm) normalised by a running mean / std (ReturnNorm, MAPPO's
-  ValueNorm). The values of a rollout are computed here from the states the replay stores,
-  since acting has no state.
-- ``shared``: a value head on the actor's input (sharing the encoder and the attention),
-  the values recorded while acting, one clip over both losses; with ``ppo_value_norm`` its
-  targets are normalised the same way.
+  team agent, a network of its own with its own gradient clip. The values of a rollout are
+  computed here from the states the replay stores, since acting has no state.
+
+With TrainConfig.ppo_value_norm either one regresses GAE returns normalised by a running
+mean / std (ReturnNorm, MAPPO's ValueNorm). config.py has what each measured.
 """
 from __future__ import annotations
 
