@@ -20,9 +20,8 @@ SMALL = dict(algo="marl_trans", method="base", comm="full", mlp_hidden=256, conv
              num_envs=8, ppo_minibatch=64, ppo_epochs=1, progress=False)
 
 
-def rollout(cfg: TrainConfig, reward_scale: float = 1.0):
-    """(policy, learner) after one recorded episode of every env (rewards x reward_scale);
-    the same seeds give the same episode whatever the scale."""
+def rollout(cfg: TrainConfig):
+    """(policy, learner) after one recorded episode of every env."""
     torch.manual_seed(0)
     env = make_env(env_config(cfg, cfg.num_envs, 0))
     env.parallel = False
@@ -38,9 +37,8 @@ def rollout(cfg: TrainConfig, reward_scale: float = 1.0):
         action = torch.stack([wrap(obs.view_dir + info["theta_rel"]), info["s"]], -1)
         obs2, reward, done, _ = env.step(action)
         state2 = env.state()
-        record_step(learner, policy, obs, info, reward * reward_scale, prev, done, state,
-                    obs2, state2)
-        obs, state, prev = obs2, state2, reward * reward_scale
+        record_step(learner, policy, obs, info, reward, prev, done, state, obs2, state2)
+        obs, state, prev = obs2, state2, reward
     assert bool(done.all()) and learner.rollout_len == cfg.max_steps
     return policy, learner
 

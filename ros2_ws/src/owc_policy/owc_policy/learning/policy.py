@@ -167,6 +167,14 @@ def obs_to(obs, device: torch.device):
     return out
 
 
+def gaussian_logp(x: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """log N(x; mean, exp(log_std)) summed over the last dim (MARL-TRANS's policy: acting
+    records it, PPO's ratio recomputes it).
+    """
+    std = log_std.exp()
+    return (-((x - mean) ** 2) / (2 * std ** 2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+
 def history_valid(steps: torch.Tensor, history: int) -> torch.Tensor:
     """steps [B] since the episode's reset -> [B, T] float: 1 where the history slot (oldest
     first) holds an observation of this episode, 0 where it is a copy of the reset frame.
@@ -416,15 +424,15 @@ class Policy(nn.Module):
                     k_best = torch.where(rnd < vc_random_prob, k_rand, k_best)
                 bins[:, sel] = k_best
                 th = self.angles[k_best]
-            mean = team.actor(team.actor_input(x, th, valid))
+            inp = team.actor_input(x, th, valid)
+            mean = team.actor(inp)
             if team.algo == "marl_trans":
                 std = team.log_std.exp()
                 pre = mean if deterministic else mean + std * torch.randn(
                     mean.shape, generator=generator).to(dev)
-                logp[:, sel] = (-((pre - mean) ** 2) / (2 * std ** 2) - team.log_std
-                                - 0.5 * math.log(2 * math.pi)).sum(-1)
+                logp[:, sel] = gaussian_logp(pre, mean, team.log_std)
                 if self.cfg.ppo_value == "shared":  # 'state': the learner computes V
-                    value[:, sel] = team.critic(team.actor_input(x, th, valid)).squeeze(-1)
+                    value[:, sel] = team.critic(inp).squeeze(-1)
                 u = pre.clamp(-1, 1)
             else:
                 u = mean

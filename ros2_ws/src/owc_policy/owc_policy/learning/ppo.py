@@ -26,7 +26,7 @@ from .config import TrainConfig
 from .features import EnvSpec, obs_vectors
 from .fg_train import FGTrainer, params_of
 from .learner_state import add_row, load_opts, opts_state, scale_lr
-from .policy import Policy, TeamModel, history_valid
+from .policy import Policy, TeamModel, gaussian_logp, history_valid
 from .replay import ReplayBuffer
 
 
@@ -209,10 +209,7 @@ class PPOLearner:
         steps = batch["steps"][mb]
         inp = team.actor_input(x, batch["theta_rel"][mb] if team.method == "vc" else None,
                                history_valid(steps, self.spec.history))
-        mean = team.actor(inp)
-        std = team.log_std.exp()
-        logp = (-((batch["u"][mb] - mean) ** 2) / (2 * std ** 2) - team.log_std
-                - 0.5 * math.log(2 * math.pi)).sum(-1)
+        logp = gaussian_logp(batch["u"][mb], team.actor(inp), team.log_std)
         ratio = torch.exp(logp - batch["logp"][mb])
         a_mb = batch["adv"][mb]
         lp = -torch.min(ratio * a_mb, ratio.clamp(1 - cfg.ppo_clip, 1 + cfg.ppo_clip)
@@ -244,7 +241,7 @@ class PPOLearner:
                 if self.state_value:  # the value's gradient cannot scale the policy's down
                     nn.utils.clip_grad_norm_(actor_params, 0.5)
                     nn.utils.clip_grad_norm_(value_params, 0.5)
-                else:
-                    nn.utils.clip_grad_norm_(actor_params + value_params, 0.5)
+                else:  # every parameter of the team's optimiser, in its order
+                    nn.utils.clip_grad_norm_(opt.param_groups[0]["params"], 0.5)
                 opt.step()
         return {f"policy_loss{ti}": lp.item(), f"value_loss{ti}": lv.item()}
