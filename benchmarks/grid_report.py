@@ -13,7 +13,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import Dict, List, NamedTuple, Optional, Tuple
 
 from owc_common.stats import mean_ci95
 
@@ -30,12 +30,24 @@ PAPER_T1 = {
     "marl_trans": [(72, 8.6), (53, 3.8), (71, 7.5), (26, 3.5), (58, 7.1), (37, 6.2)],
 }
 NAMES = {"maddpg": "MADDPG", "ddpg": "DDPG", "rmaddpg": "R-MADDPG", "marl_trans": "MARL-TRANS"}
-# vc training recipes beside the defaults (ours, beyond the paper): name -> (the train flags,
-# the config.json values those flags give, the tables' method label). paper_grid.py --recipe
-# runs simple_spread vc cells with them; their rows stay apart from the default vc cells.
-RECIPES = {"km3": ("--g-label known_matching --vc-memory 3",
-                   {"g_label": "known_matching", "vc_memory": 3},
-                   "vc, known_matching + memory 3")}
+
+
+class Recipe(NamedTuple):
+    """A training recipe beside the defaults (ours, beyond the paper). paper_grid.py --recipe
+    runs the simple_spread cells (N = 3) of ``algos`` x ``methods`` with it; their rows stay
+    apart from the default cells in table1.md."""
+    flags: str  # the train flags
+    config: Dict  # the config.json values those flags give (check_recipe)
+    label: str  # the tables' label, after the method
+    algos: Tuple[str, ...]  # the algorithms it applies to
+    methods: Tuple[str, ...]  # the methods it applies to
+
+
+RECIPES = {"km3": Recipe("--g-label known_matching --vc-memory 3",
+                         {"g_label": "known_matching", "vc_memory": 3},
+                         "known_matching + memory 3", tuple(ALGOS), ("vc",)),
+           "vn": Recipe("--ppo-value-norm true", {"ppo_value_norm": True},
+                        "value norm", ("marl_trans",), ("vc", "base"))}
 EXTRA = [("success_r02", "0.2 m"), ("reached_any", "reached any step"),
          ("all_covered", "all covered")]
 
@@ -51,8 +63,8 @@ def is_main(c: Dict) -> bool:
 
 
 def method_key(r: Dict) -> str:
-    """The method of a cell or eval row in the tables' keys: 'vc' / 'base', or 'vc+km3' for a
-    row trained with a RECIPES recipe."""
+    """The method of a cell or eval row in the tables' keys: 'vc' / 'base', or 'vc+km3' /
+    'base+vn' for a row trained with a RECIPES recipe."""
     return r["method"] + (f"+{r['recipe']}" if r.get("recipe") else "")
 
 
@@ -68,10 +80,11 @@ def check_recipe(r: Dict, runs: Path) -> None:
     if not f.exists():
         raise ValueError(f"{r['name']}: recipe {r['recipe']!r} but no {f} to check it against")
     cfg = json.loads(f.read_text())
-    bad = {k: cfg.get(k) for k, v in RECIPES[r["recipe"]][1].items() if cfg.get(k) != v}
+    want = RECIPES[r["recipe"]].config
+    bad = {k: cfg.get(k) for k, v in want.items() if cfg.get(k) != v}
     if bad:
-        raise ValueError(f"{r['name']}: recipe {r['recipe']!r} needs "
-                         f"{RECIPES[r['recipe']][1]}, its config.json has {bad}")
+        raise ValueError(f"{r['name']}: recipe {r['recipe']!r} needs {want}, its config.json "
+                         f"has {bad}")
 
 
 def curve(run_dir: Path) -> List[tuple]:
@@ -194,8 +207,11 @@ def _run_columns(a: Dict, runs: Path) -> Dict[str, str]:
 
 
 def method_label(method: str) -> str:
-    """'vc' / 'base' as they are; 'vc+km3' -> RECIPES' label of km3."""
-    return RECIPES[method.split("+", 1)[1]][2] if "+" in method else method
+    """'vc' / 'base' as they are; 'vc+km3' -> 'vc, ' + RECIPES' label of km3."""
+    if "+" not in method:
+        return method
+    base, recipe = method.split("+", 1)
+    return f"{base}, {RECIPES[recipe].label}"
 
 
 def main_table(agg: Dict, refs: Dict, runs: Path) -> List[str]:
@@ -269,6 +285,23 @@ def belief_table(agg: Dict) -> List[str]:
     return lines
 
 
+def algo_rows(agg: Dict, algo: str) -> List[str]:
+    """The all-algorithms table's row of ``algo`` (ours / paper in every cell), then one row
+    per RECIPES recipe of ``algo`` that has a finished cell ('-' where it does not apply)."""
+    order = [(c, m) for c in COMMS for m in ("vc", "base")]
+    cells = [f"{_fmt(agg.get(('simple_spread', algo, c, m, None)))} / {p[0]} +- {p[1]}"
+             for (c, m), p in zip(order, PAPER_T1[algo])]
+    lines = [f"| {NAMES[algo]} | " + " | ".join(cells) + " |"]
+    for k, rec in RECIPES.items():
+        keys = [("simple_spread", algo, c, f"{m}+{k}", None) for c, m in order]
+        if algo not in rec.algos or not any(key in agg for key in keys):
+            continue
+        cells = [_fmt(agg.get(key)) if m in rec.methods else "-"
+                 for key, (_, m) in zip(keys, order)]
+        lines.append(f"| {NAMES[algo]}, {rec.label} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def write_csv(rows: List[Dict], path: Path) -> None:
     keys = ["task", "n_agents", "algo", "comm", "method", "recipe", "adv_method", "seed", "steps",
             "episodes", "success_rate", "ci95", "success_r02", "reached_any", "all_covered",
@@ -310,12 +343,7 @@ def write_outputs(rows: List[Dict], args, command: str, runs: Optional[Path] = N
               "| Algorithm | Full vc | Full base | OWC vc | OWC base | w/o vc | w/o base |",
               "|---|---|---|---|---|---|---|"]
     for algo in ALGOS:
-        cellsv = []
-        for i, (comm, method) in enumerate([(c, m) for c in COMMS for m in ("vc", "base")]):
-            p = PAPER_T1[algo][i]
-            cellsv.append(f"{_fmt(agg.get(('simple_spread', algo, comm, method, None)))} / "
-                          f"{p[0]} +- {p[1]}")
-        lines.append(f"| {NAMES[algo]} | " + " | ".join(cellsv) + " |")
+        lines += algo_rows(agg, algo)
     lines += ["", "## Fig. 6 cells (MADDPG)", "", "| task | case | full | owc | none |",
               "|---|---|---|---|---|"]
     for task in ("simple_spread", "predator_prey", "keep_away"):

@@ -12,11 +12,14 @@ Grids (every cell = one training run + one batched evaluation of its final check
   with {vc, base} (shared with Table I), the adversarial tasks with the paper's two cases:
   both teams with vc ("both vc") and only the adversary with vc ("adv vc": good team base).
 
-``--recipe km3`` trains the selected simple_spread vc cells with a vc recipe of ours
-(grid_report.RECIPES) instead, as cells <cell>_km3 with rows of their own in table1.md:
+``--recipe`` trains the selected simple_spread cells that a recipe of ours applies to
+(grid_report.RECIPES: km3 for vc cells, vn = normalised value targets for MARL-TRANS) with it
+instead, as cells <cell>_<recipe> with rows of their own in table1.md:
 
     .venv/bin/python benchmarks/paper_grid.py --only main --methods vc --recipe km3 \
         --steps 800000 --seeds 0 1 2 --episodes 10000 --jobs 2
+    .venv/bin/python benchmarks/paper_grid.py --only table1 --algos marl_trans --methods base \
+        --recipe vn --steps 900000 --episodes 10000 --jobs 2
 
 Runs go to runs/grid/<cell>/ (``--runs-dir``; train + eval.json); finished cells are skipped,
 so the command can be re-run to resume. ``--jobs`` runs execute at once, one torch thread each.
@@ -108,12 +111,14 @@ def cell_steps(c: Dict, args) -> int:
 
 
 def with_recipe(jobs: List[Dict], recipe: str) -> List[Dict]:
-    """``--recipe``: the simple_spread vc cells of ``jobs`` (N = 3) trained with a
-    grid_report.RECIPES recipe; the other cells have no recipe and are dropped."""
+    """``--recipe``: the simple_spread cells of ``jobs`` (N = 3) that grid_report.RECIPES'
+    recipe applies to (its algorithms x methods), trained with it; the others are dropped."""
     if recipe not in RECIPES:
         raise ValueError(f"--recipe {recipe!r}: known recipes are {', '.join(RECIPES)}")
+    rec = RECIPES[recipe]
     return [{**c, "recipe": recipe} for c in jobs if c["task"] == "simple_spread"
-            and c["method"] == "vc" and team_size(c) == PAPER_N]
+            and c["algo"] in rec.algos and c["method"] in rec.methods
+            and team_size(c) == PAPER_N]
 
 
 def cell_name(c: Dict, seed: int) -> str:
@@ -193,7 +198,7 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
         cmd += ["--adv-method", c["adv_method"]]
     cmd += ["--n-agents", str(team_size(c))]
     if c.get("recipe"):
-        cmd += shlex.split(RECIPES[c["recipe"]][0])
+        cmd += shlex.split(RECIPES[c["recipe"]].flags)
     cmd += shlex.split(args.train_args)
     if (runs / name / "checkpoint").exists():
         cmd += ["--resume"]
@@ -273,9 +278,11 @@ def main() -> None:
                         "(evaluate --vc-score belief; its eval_belief.json), --main-episodes "
                         "episodes")
     p.add_argument("--recipe", choices=sorted(RECIPES), default=None,
-                   help="train the selected simple_spread vc cells (N = 3) with this vc recipe "
-                        "instead (grid_report.RECIPES: km3 = " + RECIPES["km3"][0] + "); "
-                        "cells named <cell>_<recipe>, rows of their own in table1.md")
+                   help="train the selected simple_spread cells (N = 3) that this recipe "
+                        "applies to with it instead (grid_report.RECIPES: " +
+                        "; ".join(f"{k} = {r.flags} for {'/'.join(r.algos)} "
+                                  f"{'/'.join(r.methods)}" for k, r in RECIPES.items()) +
+                        "); cells named <cell>_<recipe>, rows of their own in table1.md")
     p.add_argument("--command", default=None, help="command line to record in table1.md")
     args = p.parse_args()
     if (args.address or args.gpus_per_cell) and not args.ray:
@@ -295,7 +302,9 @@ def main() -> None:
     if args.recipe:
         picked = with_recipe(picked, args.recipe)
         if not picked:
-            p.error(f"--recipe {args.recipe}: no simple_spread vc cell (N = 3) is selected")
+            rec = RECIPES[args.recipe]
+            p.error(f"--recipe {args.recipe}: no simple_spread cell (N = 3) of "
+                    f"{'/'.join(rec.algos)} x {'/'.join(rec.methods)} is selected")
     jobs = [(c, s) for s in args.seeds for c in picked]
     jobs.sort(key=lambda j: (not is_main(j[0]), j[1]))  # the claims' cells first
     machine = machine_info(1)

@@ -180,6 +180,33 @@ def test_recipe_cells_have_their_own_names_rows_and_a_checked_config(tmp_path, m
     check_recipe(plain, tmp_path)  # no recipe: nothing to check
 
 
+def test_value_norm_recipe_covers_marl_trans_cells_of_both_methods_in_a_row_of_its_own():
+    """paper_grid --recipe vn: the MARL-TRANS simple_spread cells (vc and base), nothing else;
+    table1's all-algorithms table gives them a row of their own after MARL-TRANS's, and a
+    recipe row of MADDPG shows '-' where its recipe (km3: vc only) does not apply."""
+    import paper_grid
+    from grid_report import aggregate, algo_rows
+    vn = paper_grid.with_recipe(paper_grid.cells("all"), "vn")
+    assert {(c["algo"], c["method"]) for c in vn} == {("marl_trans", "vc"),
+                                                      ("marl_trans", "base")}
+    assert len({c["comm"] for c in vn}) == 3 and all(c["task"] == "simple_spread" for c in vn)
+    base = next(c for c in vn if c["comm"] == "full" and c["method"] == "base")
+    assert paper_grid.cell_name(base, 0) == "simple_spread_marl_trans_full_base_vn_s0"
+    rows = [{**_row("full", 3, 0, 3.2), "algo": "marl_trans", "method": "base"},
+            {**_row("full", 3, 0, 47.7), "algo": "marl_trans", "method": "base",
+             "recipe": "vn"},
+            {**_row("owc", 3, 0, 84.0), "recipe": "km3"}]
+    agg = aggregate(rows)
+    mt = algo_rows(agg, "marl_trans")
+    assert len(mt) == 2 and mt[0].startswith("| MARL-TRANS | not run / 72 +- 8.6 | 3.2 +- ")
+    assert mt[1].startswith("| MARL-TRANS, value norm | not run | 47.7 +- ")
+    assert mt[1].count("not run") == 5
+    md = algo_rows(agg, "maddpg")
+    assert md[1].startswith("| MADDPG, known_matching + memory 3 | not run | - | 84.0 +- ")
+    assert md[1].endswith("| not run | - |")
+    assert algo_rows(agg, "ddpg")[1:] == []  # no recipe cell: no extra row
+
+
 def _refs():
     one = {"success_rate": 1.0, "ci95": 0.1, "success_r02": 2.0, "reached_any": 3.0,
            "all_covered": 0.0}
