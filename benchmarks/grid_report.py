@@ -265,7 +265,7 @@ def scale_table(rows: List[Dict], runs: Path) -> List[str]:
 def belief_table(agg: Dict) -> List[str]:
     """Every simple_spread vc aggregate (N = 3) whose runs were also evaluated with the search
     scoring f's belief (eval_belief.json): map vs belief on the same checkpoints and episodes,
-    and the base cell beside."""
+    and the base cell beside (the recipe's own where the recipe trains base cells too)."""
     lines = ["| algorithm | comm | seeds | vc, map % | vc, belief % | belief - map | base % | "
              "belief - base |", "|---|---|---|---|---|---|---|---|"]
     for algo, comm, method in [(al, c, m) for al in ALGOS
@@ -278,7 +278,9 @@ def belief_table(agg: Dict) -> List[str]:
         vals = [r["belief"]["success_rate"] for r in rs]
         mean, ci = _mean_ci(vals, rs[0]["belief"]["ci95"])
         m_map = sum(r["success_rate"] for r in rs) / len(rs)
-        b = agg.get(("simple_spread", algo, comm, "base", None))
+        recipe = method.split("+", 1)[1] if "+" in method else None
+        base = f"base+{recipe}" if recipe and "base" in RECIPES[recipe].methods else "base"
+        b = agg.get(("simple_spread", algo, comm, base, None))  # the same recipe's base cell
         gap = f"{mean - b['mean']:+.1f}" if b else "-"
         lines.append(f"| {name} | {comm} | {len(rs)} | {m_map:.1f} | {mean:.1f} +- "
                      f"{ci:.1f} | {mean - m_map:+.1f} | {_fmt(b)} | {gap} |")

@@ -185,7 +185,7 @@ def test_value_norm_recipe_covers_marl_trans_cells_of_both_methods_in_a_row_of_i
     table1's all-algorithms table gives them a row of their own after MARL-TRANS's, and a
     recipe row of MADDPG shows '-' where its recipe (km3: vc only) does not apply."""
     import paper_grid
-    from grid_report import aggregate, algo_rows
+    from grid_report import aggregate, algo_rows, belief_table
     vn = paper_grid.with_recipe(paper_grid.cells("all"), "vn")
     assert {(c["algo"], c["method"]) for c in vn} == {("marl_trans", "vc"),
                                                       ("marl_trans", "base")}
@@ -205,6 +205,16 @@ def test_value_norm_recipe_covers_marl_trans_cells_of_both_methods_in_a_row_of_i
     assert md[1].startswith("| MADDPG, known_matching + memory 3 | not run | - | 84.0 +- ")
     assert md[1].endswith("| not run | - |")
     assert algo_rows(agg, "ddpg")[1:] == []  # no recipe cell: no extra row
+    vc_vn = {**_row("full", 3, 0, 59.5), "algo": "marl_trans", "recipe": "vn",
+             "belief": {"success_rate": 64.0, "ci95": 0.6}}
+    km = {**_row("owc", 3, 0, 84.0), "recipe": "km3",
+          "belief": {"success_rate": 88.0, "ci95": 0.5}}
+    plain_base = {**_row("owc", 3, 0, 86.0), "method": "base"}
+    lines = belief_table(aggregate(rows[:2] + [vc_vn, km, plain_base]))
+    assert lines[2].startswith("| MADDPG, vc, known_matching + memory 3 | owc | 1 | 84.0 | 88.0")
+    assert lines[2].endswith("| 86.0 +- 0.5 | +2.0 |")  # km3 has no base cells: the default's
+    assert lines[3].startswith("| MARL-TRANS, vc, value norm | full | 1 | 59.5 | 64.0")
+    assert lines[3].endswith("| 47.7 +- 0.5 | +16.3 |")  # vn's own base cell, not the 3.2
 
 
 def _refs():

@@ -391,8 +391,11 @@ class TrainConfig(World):
     (ppo.ReturnNorm, MAPPO's ValueNorm) and V is read back in return units for GAE, so its
     loss and gradient do not scale with the returns' size (about -18 on simple_spread; with
     ``shared`` the value's gradient in the encoder falls below the policy's,
-    tests/test_ppo.py). On in the ``state`` runs above; with ``shared``:
-    results/ablation_ppo_value.md (partial runs)."""
+    tests/test_ppo.py). On in the ``state`` runs above. With ``shared`` (seed 0, Full, 10K
+    episodes, results/ablation_ppo_value.md): base 3.2 -> 47.7 % (paper 53), vc 59.1 ->
+    59.5 % (belief 66.9 -> 64.1). Off by default until the OWC / none cells are measured:
+    grid_report.RECIPES ``vn`` (``paper_grid.py --recipe vn``) trains them as rows of their
+    own in table1.md."""
     # ---- logging / checkpoints -------------------------------------------------------
     eval_every: int = 50_000
     """Env steps between deterministic evaluations during training (the learning curve:
