@@ -42,6 +42,10 @@ class Recipe(NamedTuple):
     algos: Tuple[str, ...]  # the algorithms it applies to
     methods: Tuple[str, ...]  # the methods it applies to
 
+    def scope(self) -> str:
+        """'marl_trans x vc/base': what the recipe trains, for messages."""
+        return f"{'/'.join(self.algos)} x {'/'.join(self.methods)}"
+
 
 RECIPES = {"km3": Recipe("--g-label known_matching --vc-memory 3",
                          {"g_label": "known_matching", "vc_memory": 3},
@@ -66,6 +70,17 @@ def method_key(r: Dict) -> str:
     """The method of a cell or eval row in the tables' keys: 'vc' / 'base', or 'vc+km3' /
     'base+vn' for a row trained with a RECIPES recipe."""
     return r["method"] + (f"+{r['recipe']}" if r.get("recipe") else "")
+
+
+def split_method(key: str) -> Tuple[str, Optional[str]]:
+    """Inverse of method_key: 'vc+km3' -> ('vc', 'km3'), 'base' -> ('base', None)."""
+    method, _, recipe = key.partition("+")
+    return method, recipe or None
+
+
+def recipe_keys(method: str) -> List[str]:
+    """The method keys of every recipe that trains ``method`` cells ('vc' -> ['vc+km3', ...])."""
+    return [f"{method}+{k}" for k, r in RECIPES.items() if method in r.methods]
 
 
 def check_recipe(r: Dict, runs: Path) -> None:
@@ -208,10 +223,8 @@ def _run_columns(a: Dict, runs: Path) -> Dict[str, str]:
 
 def method_label(method: str) -> str:
     """'vc' / 'base' as they are; 'vc+km3' -> 'vc, ' + RECIPES' label of km3."""
-    if "+" not in method:
-        return method
-    base, recipe = method.split("+", 1)
-    return f"{base}, {RECIPES[recipe].label}"
+    method, recipe = split_method(method)
+    return f"{method}, {RECIPES[recipe].label}" if recipe else method
 
 
 def main_table(agg: Dict, refs: Dict, runs: Path) -> List[str]:
@@ -219,10 +232,10 @@ def main_table(agg: Dict, refs: Dict, runs: Path) -> List[str]:
     lines = ["| comm | method | seeds | steps | success 0.1 m % | 0.2 m % | reached any step % | "
              "all covered % | steps to 80 % | steps to 85 % | last-20 % band +- | train min |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    recipes = [f"vc+{k}" for k in RECIPES
-               if any(key[1] == "maddpg" and key[3] == f"vc+{k}" for key in agg)]
+    trained = {key[3] for key in agg if key[1] == "maddpg"}
+    methods = [k for m in ("vc", "base") for k in [m] + recipe_keys(m) if k == m or k in trained]
     for comm in COMMS:
-        for method in ["vc"] + recipes + ["base"]:
+        for method in methods:
             a = agg.get(("simple_spread", "maddpg", comm, method, None))
             label = method_label(method)
             if not a:
@@ -269,7 +282,7 @@ def belief_table(agg: Dict) -> List[str]:
     lines = ["| algorithm | comm | seeds | vc, map % | vc, belief % | belief - map | base % | "
              "belief - base |", "|---|---|---|---|---|---|---|---|"]
     for algo, comm, method in [(al, c, m) for al in ALGOS
-                               for m in ["vc"] + [f"vc+{k}" for k in RECIPES] for c in COMMS]:
+                               for m in ["vc"] + recipe_keys("vc") for c in COMMS]:
         a = agg.get(("simple_spread", algo, comm, method, None))
         rs = [r for r in (a["rows"] if a else []) if "belief" in r]
         if not rs:
@@ -278,7 +291,7 @@ def belief_table(agg: Dict) -> List[str]:
         vals = [r["belief"]["success_rate"] for r in rs]
         mean, ci = _mean_ci(vals, rs[0]["belief"]["ci95"])
         m_map = sum(r["success_rate"] for r in rs) / len(rs)
-        recipe = method.split("+", 1)[1] if "+" in method else None
+        recipe = split_method(method)[1]
         base = f"base+{recipe}" if recipe and "base" in RECIPES[recipe].methods else "base"
         b = agg.get(("simple_spread", algo, comm, base, None))  # the same recipe's base cell
         gap = f"{mean - b['mean']:+.1f}" if b else "-"

@@ -280,8 +280,8 @@ def main() -> None:
     p.add_argument("--recipe", choices=sorted(RECIPES), default=None,
                    help="train the selected simple_spread cells (N = 3) that this recipe "
                         "applies to with it instead (grid_report.RECIPES: " +
-                        "; ".join(f"{k} = {r.flags} for {'/'.join(r.algos)} "
-                                  f"{'/'.join(r.methods)}" for k, r in RECIPES.items()) +
+                        "; ".join(f"{k} = {r.flags} for {r.scope()}"
+                                  for k, r in RECIPES.items()) +
                         "); cells named <cell>_<recipe>, rows of their own in table1.md")
     p.add_argument("--command", default=None, help="command line to record in table1.md")
     args = p.parse_args()
@@ -302,9 +302,8 @@ def main() -> None:
     if args.recipe:
         picked = with_recipe(picked, args.recipe)
         if not picked:
-            rec = RECIPES[args.recipe]
             p.error(f"--recipe {args.recipe}: no simple_spread cell (N = 3) of "
-                    f"{'/'.join(rec.algos)} x {'/'.join(rec.methods)} is selected")
+                    f"{RECIPES[args.recipe].scope()} is selected")
     jobs = [(c, s) for s in args.seeds for c in picked]
     jobs.sort(key=lambda j: (not is_main(j[0]), j[1]))  # the claims' cells first
     machine = machine_info(1)
