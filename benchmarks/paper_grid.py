@@ -347,8 +347,7 @@ def main() -> None:
         rows.append(r)
     for r in rows:
         r.setdefault("adv_method", None)
-        if r["task"] == "simple_spread" or r.get("adv_method") == r.get("method") and \
-                r["task"] == "simple_spread":
+        if r["task"] == "simple_spread":  # no adversary team
             r["adv_method"] = None
     if args.archive is not None:
         archive_cells(args.runs_dir, [r["name"] for r in rows], args.archive)
