@@ -393,9 +393,9 @@ class TrainConfig(World):
     ``shared`` the value's gradient in the encoder falls below the policy's,
     tests/test_ppo.py). On in the ``state`` runs above. With ``shared`` (seed 0, Full, 10K
     episodes, results/ablation_ppo_value.md): base 3.2 -> 47.7 % (paper 53), vc 59.1 ->
-    59.5 % (belief 66.9 -> 64.1). Off by default until the OWC / none cells are measured:
-    grid_report.RECIPES ``vn`` (``paper_grid.py --recipe vn``) trains them as rows of their
-    own in table1.md."""
+    59.5 % (belief 66.9 -> 64.1); base at OWC 12.7 -> 18.9, without comm 16.4 -> 22.1. Off
+    by default until the OWC / none vc cells are measured: grid_report.RECIPES ``vn``
+    (``paper_grid.py --recipe vn``) trains them as rows of their own in table1.md."""
     # ---- logging / checkpoints -------------------------------------------------------
     eval_every: int = 50_000
     """Env steps between deterministic evaluations during training (the learning curve:
