@@ -106,7 +106,9 @@ def test_killed_policy_stops_its_robot_others_go_on(graph, ros_node):
 
     counts = {i: turns(i) for i in range(3)}
     assert counts[1] == 0, counts
-    assert counts[0] > 0 and counts[2] > 0, counts
+    # the sim's log says whether a live robot was dropped as silent (a policy slower than
+    # cmd_timeout_s on a loaded machine) or turned to the same direction on every step
+    assert counts[0] > 0 and counts[2] > 0, (counts, graph["sim"].output()[-2000:])
     assert "silent" in graph["sim"].output()
 
 
