@@ -51,7 +51,14 @@ RECIPES = {"km3": Recipe("--g-label known_matching --vc-memory 3",
                          {"g_label": "known_matching", "vc_memory": 3},
                          "known_matching + memory 3", tuple(ALGOS), ("vc",)),
            "vn": Recipe("--ppo-value-norm true", {"ppo_value_norm": True},
-                        "value norm", ("marl_trans",), ("vc", "base"))}
+                        "value norm (the default)", ("marl_trans",), ("vc", "base"))}
+# The flags the grid's cells without a recipe train with where a default changed after the
+# archived cells were trained (config.py's defaults moved on; a cell name keeps meaning the one
+# experiment it was): MARL-TRANS's grid5 cells regress raw value targets, ppo_value_norm
+# became the default (2026-12-25) when the vn recipe's six cells were measured. ``config``
+# and ``label`` as a Recipe's.
+PINNED = {"marl_trans": Recipe("--ppo-value-norm false", {"ppo_value_norm": False},
+                               "raw value targets", ("marl_trans",), ("vc", "base"))}
 EXTRA = [("success_r02", "0.2 m"), ("reached_any", "reached any step"),
          ("all_covered", "all covered")]
 
@@ -83,23 +90,34 @@ def recipe_keys(method: str) -> List[str]:
     return [f"{method}+{k}" for k, r in RECIPES.items() if method in r.methods]
 
 
+def algo_label(algo: str) -> str:
+    """The tables' name of an algorithm's cells without a recipe: 'MARL-TRANS, raw value
+    targets' where PINNED keeps a default the archived cells predate."""
+    return NAMES[algo] + (f", {PINNED[algo].label}" if algo in PINNED else "")
+
+
 def check_recipe(r: Dict, runs: Path) -> None:
     """Refuse a recipe row whose run's config.json does not hold the recipe's values (or that
-    has no config.json), so a table row cannot claim a recipe its run did not use."""
-    if not r.get("recipe"):
+    has no config.json), so a table row cannot claim a recipe its run did not use; likewise a
+    row without a recipe of a PINNED algorithm and the pinned values. A field the file
+    predates counts as config.ADDED_LATER's value, as TrainConfig.from_dict reads it."""
+    from owc_policy.learning.config import ADDED_LATER
+    if r.get("recipe"):
+        if r["recipe"] not in RECIPES:
+            raise ValueError(f"{r['name']}: unknown recipe {r['recipe']!r} (known: "
+                             f"{', '.join(RECIPES)})")
+        what, want = f"recipe {r['recipe']!r}", RECIPES[r["recipe"]].config
+    elif r.get("algo") in PINNED and r.get("task") == "simple_spread":
+        what, want = f"a {r['algo']} cell without a recipe", PINNED[r["algo"]].config
+    else:
         return
-    if r["recipe"] not in RECIPES:
-        raise ValueError(f"{r['name']}: unknown recipe {r['recipe']!r} (known: "
-                         f"{', '.join(RECIPES)})")
     f = runs / r["name"] / "config.json"
     if not f.exists():
-        raise ValueError(f"{r['name']}: recipe {r['recipe']!r} but no {f} to check it against")
-    cfg = json.loads(f.read_text())
-    want = RECIPES[r["recipe"]].config
+        raise ValueError(f"{r['name']}: {what} but no {f} to check it against")
+    cfg = {**ADDED_LATER, **json.loads(f.read_text())}
     bad = {k: cfg.get(k) for k, v in want.items() if cfg.get(k) != v}
     if bad:
-        raise ValueError(f"{r['name']}: recipe {r['recipe']!r} needs {want}, its config.json "
-                         f"has {bad}")
+        raise ValueError(f"{r['name']}: {what} needs {want}, its config.json has {bad}")
 
 
 def curve(run_dir: Path) -> List[tuple]:
@@ -287,7 +305,7 @@ def belief_table(agg: Dict) -> List[str]:
         rs = [r for r in (a["rows"] if a else []) if "belief" in r]
         if not rs:
             continue
-        name = NAMES[algo] + ("" if method == "vc" else f", {method_label(method)}")
+        name = algo_label(algo) if method == "vc" else f"{NAMES[algo]}, {method_label(method)}"
         vals = [r["belief"]["success_rate"] for r in rs]
         mean, ci = _mean_ci(vals, rs[0]["belief"]["ci95"])
         m_map = sum(r["success_rate"] for r in rs) / len(rs)
@@ -306,7 +324,7 @@ def algo_rows(agg: Dict, algo: str) -> List[str]:
     order = [(c, m) for c in COMMS for m in ("vc", "base")]
     cells = [f"{_fmt(agg.get(('simple_spread', algo, c, m, None)))} / {p[0]} +- {p[1]}"
              for (c, m), p in zip(order, PAPER_T1[algo])]
-    lines = [f"| {NAMES[algo]} | " + " | ".join(cells) + " |"]
+    lines = [f"| {algo_label(algo)} | " + " | ".join(cells) + " |"]
     for k, rec in RECIPES.items():
         keys = [("simple_spread", algo, c, f"{m}+{k}", None) for c, m in order]
         if algo not in rec.algos or not any(key in agg for key in keys):

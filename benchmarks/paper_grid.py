@@ -14,7 +14,9 @@ Grids (every cell = one training run + one batched evaluation of its final check
 
 ``--recipe`` trains the selected simple_spread cells that a recipe of ours applies to
 (grid_report.RECIPES: km3 for vc cells, vn = normalised value targets for MARL-TRANS) with it
-instead, as cells <cell>_<recipe> with rows of their own in table1.md:
+instead, as cells <cell>_<recipe> with rows of their own in table1.md. Where a default moved
+on after the archived cells were trained, the cells without a recipe keep the old flags
+(grid_report.PINNED: MARL-TRANS's raw value targets, so vn is today's default):
 
     .venv/bin/python benchmarks/paper_grid.py --only main --methods vc --recipe km3 \
         --steps 800000 --seeds 0 1 2 --episodes 10000 --jobs 2
@@ -50,7 +52,7 @@ from typing import Dict, List, Tuple
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
-from grid_report import (ALGOS, COMMS, PAPER_N, RECIPES, SCALE_N, is_main,  # noqa: E402
+from grid_report import (ALGOS, COMMS, PAPER_N, PINNED, RECIPES, SCALE_N, is_main,  # noqa: E402
                          team_size, write_outputs)
 from grid_runners import GridProgress, import_ray, ray_init, run_local, run_ray  # noqa: E402
 from machine import machine_info, machine_line  # noqa: E402
@@ -199,6 +201,8 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
     cmd += ["--n-agents", str(team_size(c))]
     if c.get("recipe"):
         cmd += shlex.split(RECIPES[c["recipe"]].flags)
+    elif c["algo"] in PINNED and c["task"] == "simple_spread":
+        cmd += shlex.split(PINNED[c["algo"]].flags)  # the archived cells' flags
     cmd += shlex.split(args.train_args)
     if (runs / name / "checkpoint").exists():
         cmd += ["--resume"]

@@ -198,8 +198,9 @@ def test_value_norm_recipe_covers_marl_trans_cells_of_both_methods_in_a_row_of_i
             {**_row("owc", 3, 0, 84.0), "recipe": "km3"}]
     agg = aggregate(rows)
     mt = algo_rows(agg, "marl_trans")
-    assert len(mt) == 2 and mt[0].startswith("| MARL-TRANS | not run / 72 +- 8.6 | 3.2 +- ")
-    assert mt[1].startswith("| MARL-TRANS, value norm | not run | 47.7 +- ")
+    assert len(mt) == 2 and mt[0].startswith("| MARL-TRANS, raw value targets | not run / 72 "
+                                             "+- 8.6 | 3.2 +- ")
+    assert mt[1].startswith("| MARL-TRANS, value norm (the default) | not run | 47.7 +- ")
     assert mt[1].count("not run") == 5
     md = algo_rows(agg, "maddpg")
     assert md[1].startswith("| MADDPG, known_matching + memory 3 | not run | - | 84.0 +- ")
@@ -213,8 +214,51 @@ def test_value_norm_recipe_covers_marl_trans_cells_of_both_methods_in_a_row_of_i
     lines = belief_table(aggregate(rows[:2] + [vc_vn, km, plain_base]))
     assert lines[2].startswith("| MADDPG, vc, known_matching + memory 3 | owc | 1 | 84.0 | 88.0")
     assert lines[2].endswith("| 86.0 +- 0.5 | +2.0 |")  # km3 has no base cells: the default's
-    assert lines[3].startswith("| MARL-TRANS, vc, value norm | full | 1 | 59.5 | 64.0")
+    assert lines[3].startswith("| MARL-TRANS, vc, value norm (the default) | full | 1 | 59.5 | "
+                               "64.0")
     assert lines[3].endswith("| 47.7 +- 0.5 | +16.3 |")  # vn's own base cell, not the 3.2
+
+
+def test_marl_trans_cells_without_a_recipe_keep_the_raw_value_targets_they_were_trained_with(
+        tmp_path, monkeypatch):
+    """ppo_value_norm is on by default, runs/grid5's MARL-TRANS cells were trained with it off:
+    paper_grid trains a cell without a recipe with the pinned flag, so its name keeps meaning
+    that experiment, and the report refuses such a row whose config.json says otherwise."""
+    import argparse
+    import json
+    import paper_grid
+    import pytest
+    from grid_report import check_recipe
+    from owc_policy.learning.config import TrainConfig
+    assert TrainConfig().ppo_value_norm is True
+    cell = next(c for c in paper_grid.cells("table1") if c["algo"] == "marl_trans"
+                and c["comm"] == "owc" and c["method"] == "base")
+    name, seen = paper_grid.cell_name(cell, 0), []
+    assert name == "simple_spread_marl_trans_owc_base_s0"
+
+    def fake_run(cmd, log, what):  # records the training; the evaluation writes eval.json
+        if "--name" in cmd:
+            seen.append(cmd)
+            return
+        out = Path(cmd[cmd.index("--out") + 1])
+        out.write_text(json.dumps({"success_rate": 1.0, "ci95": 0.1}))
+    monkeypatch.setattr(paper_grid, "_run", fake_run)
+    args = argparse.Namespace(steps=100, main_steps=None, main_episodes=None, episodes=4,
+                              runs_dir=str(tmp_path), train_args="")
+    paper_grid.run_cell(cell, 0, args)
+    assert "--ppo-value-norm false" in " ".join(seen[0])
+    seen.clear()
+    paper_grid.run_cell({**cell, "recipe": "vn"}, 0, args)
+    assert "--ppo-value-norm true" in " ".join(seen[0])
+    assert "--ppo-value-norm false" not in " ".join(seen[0])
+    row = {**_row("owc", 3, 0, 12.7), "algo": "marl_trans", "method": "base", "name": name}
+    with pytest.raises(ValueError, match="no .*config.json"):
+        check_recipe(row, tmp_path)
+    (tmp_path / name / "config.json").write_text(json.dumps({"ppo_value_norm": True}))
+    with pytest.raises(ValueError, match="'ppo_value_norm': True"):
+        check_recipe(row, tmp_path)
+    (tmp_path / name / "config.json").write_text(json.dumps({"algo": "marl_trans"}))
+    check_recipe(row, tmp_path)  # written before the field: ADDED_LATER's False
 
 
 def _refs():

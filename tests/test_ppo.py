@@ -73,7 +73,8 @@ def test_value_gradient_no_longer_drowns_the_policy_gradient():
     # 0.5 over both scaled the policy gradient by ~0.005 (value 107-121 against policy
     # 0.14-0.24 at the first updates of MARL-TRANS Full base). MAPPO's state value is a
     # network of its own.
-    p_shared, v_shared = gradient_norms(TrainConfig(**SMALL, ppo_value="shared"), 3)
+    p_shared, v_shared = gradient_norms(TrainConfig(**SMALL, ppo_value="shared",
+                                                    ppo_value_norm=False), 3)
     assert v_shared > 5 * p_shared > 0      # the defect, as it was (3.8 against 0.27 here)
     p_state, v_state = gradient_norms(TrainConfig(**SMALL, ppo_value="state",
                                                   ppo_value_norm=True), 3)
@@ -139,11 +140,16 @@ def test_checkpoint_without_ppo_value_loads_with_the_shared_head(tmp_path):
     assert loaded.ppo_value == "shared" and loaded.ppo_value_norm is False
     with pytest.raises(ckpt.CheckpointError, match="ppo_value"):
         ckpt.load(d, expected_cfg=TrainConfig(**SMALL, ppo_value="state"))
+    # its value head regressed raw returns: a resume under today's default (normalised
+    # targets) is refused, not silently switched; one that asks for raw targets goes on
+    with pytest.raises(ckpt.CheckpointError, match="ppo_value_norm: checkpoint False"):
+        ckpt.load(d, expected_cfg=TrainConfig(**SMALL))
+    ckpt.load(d, expected_cfg=TrainConfig(**SMALL, ppo_value_norm=False))
     # ppo_value shapes only MARL-TRANS: an off-policy run trained with another value resumes
     mcfg = TrainConfig(**{**SMALL, "algo": "maddpg"})
     mpol = Policy(mcfg, policy.spec)
-    ckpt.save(tmp_path / "m", TrainConfig(**{**SMALL, "algo": "maddpg", "ppo_value": "state"}),
-              policy.spec, mpol)
+    ckpt.save(tmp_path / "m", TrainConfig(**{**SMALL, "algo": "maddpg", "ppo_value": "state",
+                                             "ppo_value_norm": False}), policy.spec, mpol)
     assert ckpt.load(tmp_path / "m", expected_cfg=mcfg)[0].algo == "maddpg"
 
 

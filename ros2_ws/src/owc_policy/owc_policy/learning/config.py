@@ -386,16 +386,21 @@ class TrainConfig(World):
     7.5 % (paper 53) but drops Full + vc from 59.1 to 52.7 % (paper 72), so ``shared``
     stays (a guess at why, not measured: the value regression also trains the encoder's
     features). Those ``state`` runs had ``ppo_value_norm`` on."""
-    ppo_value_norm: bool = False
+    ppo_value_norm: bool = True
     """Ours: the value function regresses its GAE returns normalised by a running mean / std
     (ppo.ReturnNorm, MAPPO's ValueNorm) and V is read back in return units for GAE, so its
     loss and gradient do not scale with the returns' size (about -18 on simple_spread; with
     ``shared`` the value's gradient in the encoder falls below the policy's,
-    tests/test_ppo.py). On in the ``state`` runs above. With ``shared`` (seed 0, Full, 10K
-    episodes, results/ablation_ppo_value.md): base 3.2 -> 47.7 % (paper 53), vc 59.1 ->
-    59.5 % (belief 66.9 -> 64.1); base at OWC 12.7 -> 18.9, without comm 16.4 -> 22.1. Off
-    by default until the OWC / none vc cells are measured: grid_report.RECIPES ``vn``
-    (``paper_grid.py --recipe vn``) trains them as rows of their own in table1.md."""
+    tests/test_ppo.py). On in the ``state`` runs above. With ``shared``, MARL-TRANS on
+    simple_spread, seed 0, 10K episodes (results/ablation_ppo_value.md), off -> on: Full vc
+    59.1 -> 59.5, Full base 3.2 -> 47.7, OWC vc 74.1 -> 74.2, OWC base 12.7 -> 18.9, none
+    vc 50.3 -> 62.3, none base 16.4 -> 22.1 %: level or better in all six cells, so on by
+    default since 2026-12-25 (with the search scoring f's belief, acting only, vc goes
+    66.9 -> 64.1 Full, 81.0 -> 73.5 OWC, 55.4 -> 62.6 none: lower at two of three).
+    Checkpoints written before the field load with it off (ADDED_LATER) and resume only
+    with it off (ARCH_FIELDS); the grid's MARL-TRANS cells without a recipe keep it off
+    (grid_report.PINNED: runs/grid5's cells were trained so), ``paper_grid.py --recipe vn``
+    trains the cells with it."""
     # ---- logging / checkpoints -------------------------------------------------------
     eval_every: int = 50_000
     """Env steps between deterministic evaluations during training (the learning curve:
@@ -494,11 +499,13 @@ ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": Fa
                "ppo_value_norm": False}
 
 
-# Fields that change the shape or meaning of the networks: a checkpoint must match them.
+# Fields that change the shape or meaning of the networks: a checkpoint must match them
+# (ppo_value_norm: whether the value head outputs returns or normalised returns).
 ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width", "history",
                "conv_layers", "conv_filters", "conv_kernel", "conv_stride", "conv_padding",
                "mlp_layers", "mlp_hidden", "fg_layers", "fg_hidden", "lstm_hidden",
                "attn_heads", "share_team_params", "n_directions", "f_scan_bearings",
                "g_scan_bearings", "g_theta_input",
                "critic_input", "f_theta_input", "history_mask", "world_frame_actions",
-               "critic_geometry", "vc_memory", "fg_lstm_state", "ppo_value")
+               "critic_geometry", "vc_memory", "fg_lstm_state", "ppo_value",
+               "ppo_value_norm")
