@@ -67,15 +67,21 @@ def main() -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for label, _ in runs:
+    many = len(runs) > 10  # past the default cycle's 10 colours two runs would share one
+    fig, ax = plt.subplots(figsize=(11 if many else 7, 4.5 if many else 4))
+    colours = plt.get_cmap("tab20" if many else "tab10")
+    for i, (label, _) in enumerate(runs):
         c = curves[label]
-        ax.plot([s / 1e6 for s, _ in c], [v for _, v in c], marker=".", label=label)
+        ax.plot([s / 1e6 for s, _ in c], [v for _, v in c], marker=".", label=label,
+                color=colours(i % colours.N))
     ax.set_xlabel("env steps (M)")
     ax.set_ylabel(f"{args.metric} (%)", fontsize=8)
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    if many:
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    else:
+        ax.legend(fontsize=7)
     ax.set_title(args.title, fontsize=9)
     fig.tight_layout()
     fig.savefig(out.with_suffix(".png"), dpi=110)
