@@ -96,21 +96,31 @@ def algo_label(algo: str) -> str:
     return NAMES[algo] + (f", {PINNED[algo].label}" if algo in PINNED else "")
 
 
+def cell_recipe(c: Dict) -> Optional[Tuple[str, Recipe]]:
+    """What a cell (a grid job or an eval row) trains with beyond the defaults: its RECIPES
+    recipe, else the PINNED flags of its algorithm (simple_spread cells), else None; as
+    (a name for messages, the Recipe). paper_grid passes its flags, check_recipe checks them."""
+    if c.get("recipe"):
+        if c["recipe"] not in RECIPES:
+            raise ValueError(f"{c.get('name', 'a cell')}: unknown recipe {c['recipe']!r} "
+                             f"(known: {', '.join(RECIPES)})")
+        return f"recipe {c['recipe']!r}", RECIPES[c["recipe"]]
+    if c.get("algo") in PINNED and c.get("task") == "simple_spread":
+        return f"a {c['algo']} cell without a recipe", PINNED[c["algo"]]
+    return None
+
+
 def check_recipe(r: Dict, runs: Path) -> None:
     """Refuse a recipe row whose run's config.json does not hold the recipe's values (or that
     has no config.json), so a table row cannot claim a recipe its run did not use; likewise a
     row without a recipe of a PINNED algorithm and the pinned values. A field the file
-    predates counts as config.ADDED_LATER's value, as TrainConfig.from_dict reads it."""
+    predates counts as config.ADDED_LATER's value, as TrainConfig.from_dict reads it (not
+    from_dict itself: the shipped checkpoint's archived config.json has other keys)."""
     from owc_policy.learning.config import ADDED_LATER
-    if r.get("recipe"):
-        if r["recipe"] not in RECIPES:
-            raise ValueError(f"{r['name']}: unknown recipe {r['recipe']!r} (known: "
-                             f"{', '.join(RECIPES)})")
-        what, want = f"recipe {r['recipe']!r}", RECIPES[r["recipe"]].config
-    elif r.get("algo") in PINNED and r.get("task") == "simple_spread":
-        what, want = f"a {r['algo']} cell without a recipe", PINNED[r["algo"]].config
-    else:
+    applied = cell_recipe(r)
+    if applied is None:
         return
+    what, want = applied[0], applied[1].config
     f = runs / r["name"] / "config.json"
     if not f.exists():
         raise ValueError(f"{r['name']}: {what} but no {f} to check it against")

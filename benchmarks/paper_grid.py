@@ -52,8 +52,8 @@ from typing import Dict, List, Tuple
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
-from grid_report import (ALGOS, COMMS, PAPER_N, PINNED, RECIPES, SCALE_N, is_main,  # noqa: E402
-                         team_size, write_outputs)
+from grid_report import (ALGOS, COMMS, PAPER_N, RECIPES, SCALE_N, cell_recipe,  # noqa: E402
+                         is_main, team_size, write_outputs)
 from grid_runners import GridProgress, import_ray, ray_init, run_local, run_ray  # noqa: E402
 from machine import machine_info, machine_line  # noqa: E402
 PY = sys.executable
@@ -199,10 +199,9 @@ def run_cell(c: Dict, seed: int, args) -> Dict:
     if c["adv_method"]:
         cmd += ["--adv-method", c["adv_method"]]
     cmd += ["--n-agents", str(team_size(c))]
-    if c.get("recipe"):
-        cmd += shlex.split(RECIPES[c["recipe"]].flags)
-    elif c["algo"] in PINNED and c["task"] == "simple_spread":
-        cmd += shlex.split(PINNED[c["algo"]].flags)  # the archived cells' flags
+    applied = cell_recipe(c)  # its recipe, or the flags the archived cells were trained with
+    if applied:
+        cmd += shlex.split(applied[1].flags)
     cmd += shlex.split(args.train_args)
     if (runs / name / "checkpoint").exists():
         cmd += ["--resume"]

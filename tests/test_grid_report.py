@@ -147,13 +147,7 @@ def test_recipe_cells_have_their_own_names_rows_and_a_checked_config(tmp_path, m
         paper_grid.with_recipe(km, "nope")
     args = argparse.Namespace(steps=100, main_steps=None, main_episodes=None, episodes=4,
                               runs_dir=str(tmp_path), train_args="")
-    main_name, seen = paper_grid.cell_name(main, 1), []
-
-    def fake_run(cmd, log, what):  # records the command; the evaluation writes eval.json
-        seen.append(cmd)
-        (tmp_path / main_name / "eval.json").write_text(json.dumps({"success_rate": 1.0,
-                                                                    "ci95": 0.1}))
-    monkeypatch.setattr(paper_grid, "_run", fake_run)
+    main_name, seen = paper_grid.cell_name(main, 1), _record_runs(monkeypatch)
     res = paper_grid.run_cell(main, 1, args)
     flags = " ".join(seen[0])
     assert "--g-label known_matching --vc-memory 3" in flags and "--name " + main_name in flags
@@ -233,16 +227,8 @@ def test_marl_trans_cells_without_a_recipe_keep_the_raw_value_targets_they_were_
     assert TrainConfig().ppo_value_norm is True
     cell = next(c for c in paper_grid.cells("table1") if c["algo"] == "marl_trans"
                 and c["comm"] == "owc" and c["method"] == "base")
-    name, seen = paper_grid.cell_name(cell, 0), []
+    name, seen = paper_grid.cell_name(cell, 0), _record_runs(monkeypatch)
     assert name == "simple_spread_marl_trans_owc_base_s0"
-
-    def fake_run(cmd, log, what):  # records the training; the evaluation writes eval.json
-        if "--name" in cmd:
-            seen.append(cmd)
-            return
-        out = Path(cmd[cmd.index("--out") + 1])
-        out.write_text(json.dumps({"success_rate": 1.0, "ci95": 0.1}))
-    monkeypatch.setattr(paper_grid, "_run", fake_run)
     args = argparse.Namespace(steps=100, main_steps=None, main_episodes=None, episodes=4,
                               runs_dir=str(tmp_path), train_args="")
     paper_grid.run_cell(cell, 0, args)
@@ -259,6 +245,23 @@ def test_marl_trans_cells_without_a_recipe_keep_the_raw_value_targets_they_were_
         check_recipe(row, tmp_path)
     (tmp_path / name / "config.json").write_text(json.dumps({"algo": "marl_trans"}))
     check_recipe(row, tmp_path)  # written before the field: ADDED_LATER's False
+
+
+def _record_runs(monkeypatch) -> list:
+    """paper_grid's subprocesses replaced: the training commands are recorded in the list
+    returned, an evaluation writes its eval.json."""
+    import json
+    import paper_grid
+    seen = []
+
+    def fake_run(cmd, log, what):
+        if "--name" in cmd:
+            seen.append(cmd)
+            return
+        Path(cmd[cmd.index("--out") + 1]).write_text(json.dumps({"success_rate": 1.0,
+                                                                 "ci95": 0.1}))
+    monkeypatch.setattr(paper_grid, "_run", fake_run)
+    return seen
 
 
 def _refs():
