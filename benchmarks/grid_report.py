@@ -51,7 +51,9 @@ RECIPES = {"km3": Recipe("--g-label known_matching --vc-memory 3",
                          {"g_label": "known_matching", "vc_memory": 3},
                          "known_matching + memory 3", tuple(ALGOS), ("vc",)),
            "vn": Recipe("--ppo-value-norm true", {"ppo_value_norm": True},
-                        "value norm (the default)", ("marl_trans",), ("vc", "base"))}
+                        "value norm (the default)", ("marl_trans",), ("vc", "base")),
+           "nocc": Recipe("--ddpg-critic-comm false", {"ddpg_critic_comm": False},
+                          "critic without comm", ("ddpg",), ("vc", "base"))}
 # The flags the grid's cells without a recipe train with where a default changed after the
 # archived cells were trained (config.py's defaults moved on; a cell name keeps meaning the one
 # experiment it was): MARL-TRANS's grid5 cells regress raw value targets, ppo_value_norm

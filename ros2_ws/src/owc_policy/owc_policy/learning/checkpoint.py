@@ -81,7 +81,8 @@ def read(path: Union[str, Path]) -> dict:
 
 # ARCH_FIELDS that shape only one algorithm's networks (a MADDPG run written before
 # ppo_value existed resumes under today's default)
-ALGO_ONLY_FIELDS = {"ppo_value": "marl_trans", "ppo_value_norm": "marl_trans"}
+ALGO_ONLY_FIELDS = {"ppo_value": "marl_trans", "ppo_value_norm": "marl_trans",
+                    "ddpg_critic_comm": "ddpg"}
 
 
 def check_config(saved: TrainConfig, expected: TrainConfig) -> None:

@@ -135,6 +135,13 @@ class TrainConfig(World):
     agent's visual features (the encoder is trained by the critic). Issue 13 measured that
     argmax_theta Q of the ``features`` critic pointed no closer to a landmark than chance.
     DDPG's critic is decentralised and always reads the agent's own features."""
+    ddpg_critic_comm: bool = True
+    """Ours: DDPG's decentralised critic reads the agent's whole feature vector, messages
+    included (the paper's critic on the actor's input). False: the critic reads the conv
+    features and own state only (the actor keeps the messages), so Q cannot be fitted to
+    teammates' reported positions in place of the agent's own scan. Tried because DDPG Full
+    + vc pinned s at full speed on both seeds while OWC + vc, whose messages are mostly
+    absent, stops on landmarks; measured in results/README.md (DDPG critic without comm)."""
     world_frame_actions: bool = True
     """Ours: the state critic reads each agent's action in the world frame (absolute heading
     and displacement, policy.critic_action) like the positions it reads, instead of the
@@ -496,7 +503,7 @@ class TrainConfig(World):
 ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": False,
                "vc_score": "map", "vc_memory": 1, "explore_clipped": False,
                "fg_lstm_state": False, "ppo_value": "shared",
-               "ppo_value_norm": False}
+               "ppo_value_norm": False, "ddpg_critic_comm": True}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them
@@ -508,4 +515,4 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "g_scan_bearings", "g_theta_input",
                "critic_input", "f_theta_input", "history_mask", "world_frame_actions",
                "critic_geometry", "vc_memory", "fg_lstm_state", "ppo_value",
-               "ppo_value_norm")
+               "ppo_value_norm", "ddpg_critic_comm")

@@ -130,7 +130,10 @@ class OffPolicyLearner:
     def _critic_in(self, x: torch.Tensor, state: Optional[torch.Tensor], act: torch.Tensor,
                    sel) -> torch.Tensor:
         if self.cfg.algo == "ddpg":
-            return torch.cat([x[:, sel], act[:, sel]], -1)            # [N, n, D+3]
+            own = x[:, sel]                                           # [N, n, D]
+            if not self.cfg.ddpg_critic_comm:  # x = [z, state, comm] (TeamModel.head_input)
+                own = own[..., :own.shape[-1] - self.spec.comm_dim]
+            return torch.cat([own, act[:, sel]], -1)                  # [N, n, D'+3]
         if self.state_critic:
             parts = [state, act.reshape(act.shape[0], -1)]           # [N, S + A*5]
             if self.cfg.critic_geometry:
