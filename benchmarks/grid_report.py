@@ -53,14 +53,18 @@ RECIPES = {"km3": Recipe("--g-label known_matching --vc-memory 3",
            "vn": Recipe("--ppo-value-norm true", {"ppo_value_norm": True},
                         "value norm (the default)", ("marl_trans",), ("vc", "base")),
            "nocc": Recipe("--ddpg-critic-comm false", {"ddpg_critic_comm": False},
-                          "critic without comm", ("ddpg",), ("vc", "base"))}
+                          "critic without comm (the default)", ("ddpg",), ("vc", "base"))}
 # The flags the grid's cells without a recipe train with where a default changed after the
 # archived cells were trained (config.py's defaults moved on; a cell name keeps meaning the one
 # experiment it was): MARL-TRANS's grid5 cells regress raw value targets, ppo_value_norm
 # became the default (2026-12-25) when the vn recipe's six cells were measured. ``config``
-# and ``label`` as a Recipe's.
+# and ``label`` as a Recipe's. DDPG's grid5 cells read the messages in their critic,
+# ddpg_critic_comm off became the default (2026-12-25) when the nocc recipe's cells were
+# measured.
 PINNED = {"marl_trans": Recipe("--ppo-value-norm false", {"ppo_value_norm": False},
-                               "raw value targets", ("marl_trans",), ("vc", "base"))}
+                               "raw value targets", ("marl_trans",), ("vc", "base")),
+          "ddpg": Recipe("--ddpg-critic-comm true", {"ddpg_critic_comm": True},
+                         "critic with comm", ("ddpg",), ("vc", "base"))}
 EXTRA = [("success_r02", "0.2 m"), ("reached_any", "reached any step"),
          ("all_covered", "all covered")]
 

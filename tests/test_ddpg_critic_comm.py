@@ -14,7 +14,7 @@ def _critic_in(learner, x, act):
 @pytest.mark.parametrize("method", ["vc", "base"])
 def test_critic_without_comm_ignores_the_messages(method):
     _, _, pol, learner = _learner(algo="ddpg", method=method, ddpg_critic_comm=False)
-    _, _, pol_c, learner_c = _learner(algo="ddpg", method=method)
+    _, _, pol_c, learner_c = _learner(algo="ddpg", method=method, ddpg_critic_comm=True)
     team, comm = pol.teams[0], pol.spec.comm_dim
     assert team.critic.mlp.layers[0].in_features == team.agent_dim - comm + 3
     assert pol_c.teams[0].critic.mlp.layers[0].in_features == team.agent_dim + 3
@@ -41,11 +41,12 @@ def test_ddpg_without_comm_critic_updates():
 
 
 def test_old_checkpoints_read_comm_and_mismatch_is_refused(tmp_path):
-    cfg = TrainConfig(**SMALL, algo="ddpg")
-    d = {**TrainConfig(**SMALL, algo="ddpg").__dict__}
+    assert TrainConfig().ddpg_critic_comm is False          # the default since nocc was measured
+    cfg = TrainConfig(**SMALL, algo="ddpg", ddpg_critic_comm=True)
+    d = {**cfg.__dict__}
     del d["ddpg_critic_comm"]                               # as written before the field
     assert TrainConfig.from_dict(d).ddpg_critic_comm is True
     with pytest.raises(ckpt.CheckpointError, match="ddpg_critic_comm: checkpoint True"):
         ckpt.check_config(cfg, TrainConfig(**SMALL, algo="ddpg", ddpg_critic_comm=False))
     # the field shapes only DDPG's critic: a MADDPG checkpoint does not care
-    ckpt.check_config(TrainConfig(**SMALL), TrainConfig(**SMALL, ddpg_critic_comm=False))
+    ckpt.check_config(TrainConfig(**SMALL, ddpg_critic_comm=True), TrainConfig(**SMALL))

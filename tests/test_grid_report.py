@@ -247,6 +247,39 @@ def test_marl_trans_cells_without_a_recipe_keep_the_raw_value_targets_they_were_
     check_recipe(row, tmp_path)  # written before the field: ADDED_LATER's False
 
 
+def test_ddpg_cells_without_a_recipe_keep_the_critic_with_comm_they_were_trained_with(
+        tmp_path, monkeypatch):
+    """ddpg_critic_comm is off by default, runs/grid5's DDPG cells were trained with it on:
+    a cell without a recipe trains with the pinned flag, the nocc cells with the default, and
+    the report refuses a row without a recipe whose config.json says the critic had no comm."""
+    import argparse
+    import json
+    import paper_grid
+    import pytest
+    from grid_report import algo_label, check_recipe
+    from owc_policy.learning.config import TrainConfig
+    assert TrainConfig().ddpg_critic_comm is False
+    assert algo_label("ddpg") == "DDPG, critic with comm"
+    cell = next(c for c in paper_grid.cells("table1") if c["algo"] == "ddpg"
+                and c["comm"] == "full" and c["method"] == "vc")
+    name, seen = paper_grid.cell_name(cell, 0), _record_runs(monkeypatch)
+    args = argparse.Namespace(steps=100, main_steps=None, main_episodes=None, episodes=4,
+                              runs_dir=str(tmp_path), train_args="")
+    paper_grid.run_cell(cell, 0, args)
+    assert "--ddpg-critic-comm true" in " ".join(seen[0])
+    seen.clear()
+    paper_grid.run_cell({**cell, "recipe": "nocc"}, 0, args)
+    assert "--ddpg-critic-comm false" in " ".join(seen[0])
+    assert "--ddpg-critic-comm true" not in " ".join(seen[0])
+    row = {**_row("full", 3, 0, 36.0), "algo": "ddpg", "name": name}
+    (tmp_path / name).mkdir(exist_ok=True)
+    (tmp_path / name / "config.json").write_text(json.dumps({"ddpg_critic_comm": False}))
+    with pytest.raises(ValueError, match="'ddpg_critic_comm': False"):
+        check_recipe(row, tmp_path)
+    (tmp_path / name / "config.json").write_text(json.dumps({"algo": "ddpg"}))
+    check_recipe(row, tmp_path)  # written before the field: ADDED_LATER's True
+
+
 def _record_runs(monkeypatch) -> list:
     """paper_grid's subprocesses replaced: the training commands are recorded in the list
     returned, an evaluation writes its eval.json."""

@@ -135,13 +135,12 @@ class TrainConfig(World):
     agent's visual features (the encoder is trained by the critic). Issue 13 measured that
     argmax_theta Q of the ``features`` critic pointed no closer to a landmark than chance.
     DDPG's critic is decentralised and always reads the agent's own features."""
-    ddpg_critic_comm: bool = True
-    """Ours: DDPG's decentralised critic reads the agent's whole feature vector, messages
-    included (the paper's critic on the actor's input). False: the critic reads the conv
-    features and own state only (the actor keeps the messages), so Q cannot be fitted to
-    teammates' reported positions in place of the agent's own scan. Tried because DDPG Full
-    + vc pinned s at full speed on both seeds while OWC + vc, whose messages are mostly
-    absent, stops on landmarks; measured in results/README.md (DDPG critic without comm)."""
+    ddpg_critic_comm: bool = False
+    """Ours: DDPG's decentralised critic reads the conv features and own state only, not the
+    messages (the actor keeps them), so Q cannot be fitted to teammates' reported positions
+    in place of the agent's own scan. True: the paper's critic on the actor's whole input.
+    With the messages in it DDPG Full + vc pinned s at full speed on both seeds (36.4 %);
+    without them it stops on landmarks (results/README.md, DDPG critic without comm)."""
     world_frame_actions: bool = True
     """Ours: the state critic reads each agent's action in the world frame (absolute heading
     and displacement, policy.critic_action) like the positions it reads, instead of the
