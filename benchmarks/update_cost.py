@@ -83,7 +83,7 @@ def parts(lrn, repeats: int) -> dict:
         if not lrn.state_critic:  # the state critic reads no scans
             with lrn._amp():
                 x = team.features(*bt["x_in"])[0].float()
-        q = lrn._q(team, lrn._critic_in(x, bt["ws"], bt["act"], team.agents))
+        q = lrn._q(team, lrn._critic_in(team, x, bt["ws"], bt["act"]))
         loss = ((q - lrn.td_target(0, bt)) ** 2).mean()
         lrn.critic_opts[0].zero_grad()
         loss.backward()

@@ -8,7 +8,7 @@ from test_learning_fixes import SMALL, _fill_episode, _learner
 
 
 def _critic_in(learner, x, act):
-    return learner._critic_in(x, None, act, learner.policy.teams[0].agents)
+    return learner._critic_in(learner.policy.teams[0], x, None, act)
 
 
 @pytest.mark.parametrize("method", ["vc", "base"])

@@ -2,6 +2,8 @@
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 
@@ -213,71 +215,52 @@ def test_value_norm_recipe_covers_marl_trans_cells_of_both_methods_in_a_row_of_i
     assert lines[3].endswith("| 47.7 +- 0.5 | +16.3 |")  # vn's own base cell, not the 3.2
 
 
-def test_marl_trans_cells_without_a_recipe_keep_the_raw_value_targets_they_were_trained_with(
-        tmp_path, monkeypatch):
-    """ppo_value_norm is on by default, runs/grid5's MARL-TRANS cells were trained with it off:
-    paper_grid trains a cell without a recipe with the pinned flag, so its name keeps meaning
-    that experiment, and the report refuses such a row whose config.json says otherwise."""
+# A default that moved on after runs/grid5 was trained (grid_report.PINNED): algo, the cell,
+# the field, its new default, the flag a cell without a recipe gets, the recipe that trains
+# with the default, its flag, the table label of the cells without a recipe
+PINNED_CASES = [
+    ("marl_trans", "owc", "base", "ppo_value_norm", True, "--ppo-value-norm false", "vn",
+     "--ppo-value-norm true", "MARL-TRANS, raw value targets"),
+    ("ddpg", "full", "vc", "ddpg_critic_comm", False, "--ddpg-critic-comm true", "nocc",
+     "--ddpg-critic-comm false", "DDPG, critic with comm")]
+
+
+@pytest.mark.parametrize("algo,comm,method,field,default,pinned_flag,recipe,recipe_flag,label",
+                         PINNED_CASES, ids=[c[0] for c in PINNED_CASES])
+def test_cells_without_a_recipe_keep_the_flag_they_were_trained_with(
+        tmp_path, monkeypatch, algo, comm, method, field, default, pinned_flag, recipe,
+        recipe_flag, label):
+    """ppo_value_norm is on and ddpg_critic_comm off by default, runs/grid5's MARL-TRANS and
+    DDPG cells were trained the other way: paper_grid trains a cell without a recipe with the
+    pinned flag, so its name keeps meaning that experiment, the recipe's cells with the
+    default, and the report refuses such a row whose config.json says otherwise."""
     import argparse
     import json
     import paper_grid
-    import pytest
-    from grid_report import check_recipe
-    from owc_policy.learning.config import TrainConfig
-    assert TrainConfig().ppo_value_norm is True
-    cell = next(c for c in paper_grid.cells("table1") if c["algo"] == "marl_trans"
-                and c["comm"] == "owc" and c["method"] == "base")
-    name, seen = paper_grid.cell_name(cell, 0), _record_runs(monkeypatch)
-    assert name == "simple_spread_marl_trans_owc_base_s0"
-    args = argparse.Namespace(steps=100, main_steps=None, main_episodes=None, episodes=4,
-                              runs_dir=str(tmp_path), train_args="")
-    paper_grid.run_cell(cell, 0, args)
-    assert "--ppo-value-norm false" in " ".join(seen[0])
-    seen.clear()
-    paper_grid.run_cell({**cell, "recipe": "vn"}, 0, args)
-    assert "--ppo-value-norm true" in " ".join(seen[0])
-    assert "--ppo-value-norm false" not in " ".join(seen[0])
-    row = {**_row("owc", 3, 0, 12.7), "algo": "marl_trans", "method": "base", "name": name}
-    with pytest.raises(ValueError, match="no .*config.json"):
-        check_recipe(row, tmp_path)
-    (tmp_path / name / "config.json").write_text(json.dumps({"ppo_value_norm": True}))
-    with pytest.raises(ValueError, match="'ppo_value_norm': True"):
-        check_recipe(row, tmp_path)
-    (tmp_path / name / "config.json").write_text(json.dumps({"algo": "marl_trans"}))
-    check_recipe(row, tmp_path)  # written before the field: ADDED_LATER's False
-
-
-def test_ddpg_cells_without_a_recipe_keep_the_critic_with_comm_they_were_trained_with(
-        tmp_path, monkeypatch):
-    """ddpg_critic_comm is off by default, runs/grid5's DDPG cells were trained with it on:
-    a cell without a recipe trains with the pinned flag, the nocc cells with the default, and
-    the report refuses a row without a recipe whose config.json says the critic had no comm."""
-    import argparse
-    import json
-    import paper_grid
-    import pytest
     from grid_report import algo_label, check_recipe
     from owc_policy.learning.config import TrainConfig
-    assert TrainConfig().ddpg_critic_comm is False
-    assert algo_label("ddpg") == "DDPG, critic with comm"
-    cell = next(c for c in paper_grid.cells("table1") if c["algo"] == "ddpg"
-                and c["comm"] == "full" and c["method"] == "vc")
+    assert getattr(TrainConfig(), field) is default
+    assert algo_label(algo) == label
+    cell = next(c for c in paper_grid.cells("table1") if c["algo"] == algo
+                and c["comm"] == comm and c["method"] == method)
     name, seen = paper_grid.cell_name(cell, 0), _record_runs(monkeypatch)
+    assert name == f"simple_spread_{algo}_{comm}_{method}_s0"
     args = argparse.Namespace(steps=100, main_steps=None, main_episodes=None, episodes=4,
                               runs_dir=str(tmp_path), train_args="")
     paper_grid.run_cell(cell, 0, args)
-    assert "--ddpg-critic-comm true" in " ".join(seen[0])
+    assert pinned_flag in " ".join(seen[0])
     seen.clear()
-    paper_grid.run_cell({**cell, "recipe": "nocc"}, 0, args)
-    assert "--ddpg-critic-comm false" in " ".join(seen[0])
-    assert "--ddpg-critic-comm true" not in " ".join(seen[0])
-    row = {**_row("full", 3, 0, 36.0), "algo": "ddpg", "name": name}
-    (tmp_path / name).mkdir(exist_ok=True)
-    (tmp_path / name / "config.json").write_text(json.dumps({"ddpg_critic_comm": False}))
-    with pytest.raises(ValueError, match="'ddpg_critic_comm': False"):
+    paper_grid.run_cell({**cell, "recipe": recipe}, 0, args)
+    assert recipe_flag in " ".join(seen[0])
+    assert pinned_flag not in " ".join(seen[0])
+    row = {**_row(comm, 3, 0, 12.7), "algo": algo, "method": method, "name": name}
+    with pytest.raises(ValueError, match="no .*config.json"):
         check_recipe(row, tmp_path)
-    (tmp_path / name / "config.json").write_text(json.dumps({"algo": "ddpg"}))
-    check_recipe(row, tmp_path)  # written before the field: ADDED_LATER's True
+    (tmp_path / name / "config.json").write_text(json.dumps({field: default}))
+    with pytest.raises(ValueError, match=f"'{field}': {default}"):
+        check_recipe(row, tmp_path)
+    (tmp_path / name / "config.json").write_text(json.dumps({"algo": algo}))
+    check_recipe(row, tmp_path)  # written before the field: ADDED_LATER's old value
 
 
 def _record_runs(monkeypatch) -> list:

@@ -127,12 +127,11 @@ class OffPolicyLearner:
         return self.update()
 
     # -- update ---------------------------------------------------------------------------
-    def _critic_in(self, x: torch.Tensor, state: Optional[torch.Tensor], act: torch.Tensor,
-                   sel) -> torch.Tensor:
+    def _critic_in(self, team: TeamModel, x: torch.Tensor, state: Optional[torch.Tensor],
+                   act: torch.Tensor) -> torch.Tensor:
         if self.cfg.algo == "ddpg":
-            own = x[:, sel]                                           # [N, n, D]
-            if not self.cfg.ddpg_critic_comm:  # x = [z, state, comm] (TeamModel.head_input)
-                own = own[..., :own.shape[-1] - self.spec.comm_dim]
+            sel = team.agents
+            own = x[:, sel, :team.ddpg_critic_dim]                    # [N, n, D']
             return torch.cat([own, act[:, sel]], -1)                  # [N, n, D'+3]
         if self.state_critic:
             parts = [state, act.reshape(act.shape[0], -1)]           # [N, S + A*5]
@@ -234,7 +233,7 @@ class OffPolicyLearner:
         vd2 = bt["vd2"]
         act2 = critic_action(bt["th2"], bt["s2"], md, vd2).clone()
         act2[:, sel] = critic_action(tr2, sd2, md[sel], None if vd2 is None else vd2[:, sel])
-        q2 = self._q(tt, self._critic_in(x2, bt["ws2"], act2, sel))
+        q2 = self._q(tt, self._critic_in(tt, x2, bt["ws2"], act2))
         return bt["reward"][:, sel] + bt["disc"][:, None] * q2
 
     def update(self) -> Dict[str, float]:
@@ -243,7 +242,6 @@ class OffPolicyLearner:
         do_actor = self.n_updates % cfg.policy_delay == 0
         out: Dict[str, float] = {}
         for ti, team in enumerate(self.policy.teams):
-            sel = team.agents
             rnn = self._rnn(ti, bt["row"], bt["env"]) if team.lstm is not None else None
             need_x = do_actor or not self.state_critic
             x = None
@@ -251,7 +249,7 @@ class OffPolicyLearner:
                 with self._amp():
                     x = team.features(*bt["x_in"], rnn)[0].float()  # [N, A, D], grad
             y = self.td_target(ti, bt)
-            q = self._q(team, self._critic_in(x, bt["ws"], bt["act"], sel))
+            q = self._q(team, self._critic_in(team, x, bt["ws"], bt["act"]))
             lc = ((q - y) ** 2).mean()
             self.critic_opts[ti].zero_grad()
             lc.backward()
@@ -283,7 +281,7 @@ class OffPolicyLearner:
                         straight_through=self.cfg.straight_through)
         act_pi = bt["act"].clone()
         act_pi[:, sel] = critic_action(tr, sd, md[sel], None if vd is None else vd[:, sel])
-        qa = self._q(team, self._critic_in(xa, bt["ws"], act_pi, sel))
+        qa = self._q(team, self._critic_in(team, xa, bt["ws"], act_pi))
         out_of_range = torch.relu(pre.abs() - 1.0)
         la = -qa.mean() + self.cfg.action_penalty * (out_of_range ** 2).mean()
         opt = self.actor_opts[ti]

@@ -62,8 +62,9 @@ class TeamModel(nn.Module):
             self.agent_dim = feat + spec.state_dim + self.attn.out_dim
         else:
             self.agent_dim = feat + spec.state_dim + spec.comm_dim
-        # DDPG's critic: x, less its trailing comm part without ddpg_critic_comm
-        critic_feat = self.agent_dim - (0 if cfg.ddpg_critic_comm else spec.comm_dim)
+        # DDPG's critic reads x[..., :ddpg_critic_dim]: x = [z, state, comm] (head_input), less
+        # its trailing comm part without ddpg_critic_comm
+        self.ddpg_critic_dim = self.agent_dim - (0 if cfg.ddpg_critic_comm else spec.comm_dim)
         self.n_act = 1 if method == "vc" else 2
         self.history_mask = cfg.history_mask
         extra = (2 if method == "vc" else 0) + (t if cfg.history_mask else 0)
@@ -77,8 +78,8 @@ class TeamModel(nn.Module):
                                   cfg.mlp_layers)
             else:                         # a value head on the actor's input
                 self.critic = MLP(self.agent_dim + extra, 1, cfg.mlp_hidden, cfg.mlp_layers)
-        elif cfg.algo == "ddpg":  # decentralised: own features (critic_features) + action
-            self.critic = Critic(critic_feat + 3, 1, cfg.mlp_hidden, cfg.mlp_layers)
+        elif cfg.algo == "ddpg":  # decentralised: own features + action
+            self.critic = Critic(self.ddpg_critic_dim + 3, 1, cfg.mlp_hidden, cfg.mlp_layers)
         elif cfg.critic_input == "state":  # centralised, asymmetric: true state + all actions
             if spec.world_state_dim < 1:
                 raise ValueError("critic_input 'state' needs EnvSpec.world_state_dim")
