@@ -40,7 +40,7 @@ from machine import machine_info, machine_line  # noqa: E402
 @torch.no_grad()
 def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
     from owc_policy.learning.evaluate import env_config, landmark_distances
-    from owc_policy.learning.policy import s_slot
+    from owc_policy.learning.actions import s_slot
     from owc_sim.core import make_env
     env = make_env(env_config(cfg, episodes, seed))
     obs = env.reset()

@@ -41,7 +41,7 @@ import torch  # noqa: E402
 
 sys.path.insert(0, str(REPO / "benchmarks"))
 from machine import machine_info, machine_line  # noqa: E402
-from owc_policy.learning.policy import wrap  # noqa: E402
+from owc_policy.learning.actions import wrap  # noqa: E402
 
 MODES = ("search", "true_view", "soft_view", "sub_bin", "oracle")
 SUB_BIN_DELTA = 0.1  # g probability below its best that still counts to the plateau

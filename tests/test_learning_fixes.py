@@ -12,7 +12,8 @@ import torch
 from owc_policy.learning.config import TrainConfig
 from owc_policy.learning.features import EnvSpec
 from owc_policy.learning.learners import OffPolicyLearner, record_step
-from owc_policy.learning.policy import Policy, squash
+from owc_policy.learning.actions import squash
+from owc_policy.learning.policy import Policy
 from owc_policy.learning.replay import ReplayBuffer
 from owc_policy.learning.train import train
 from owc_sim.core import EnvConfig, make_env
@@ -118,7 +119,7 @@ def test_state_critic_reads_the_true_state():
     assert torch.allclose(st[:, :2 * e].reshape(-1, e, 2), env.world.pos)
     assert torch.allclose(st[:, 2 * e:2 * e + a], torch.cos(env.world.view_dir))
     critic_in = pol.teams[0].critic.mlp.layers[0].in_features
-    assert critic_in == env.state_dim + 5 * a  # world-frame actions (policy.critic_action)
+    assert critic_in == env.state_dim + 5 * a  # world-frame actions (actions.critic_action)
     # the encoder is trained through the actor: its weights move on an actor update
     _fill_episode(env, pol, learner)
     w0 = pol.teams[0].encoder.net[0].weight.clone()
@@ -297,7 +298,7 @@ def test_g_label_is_the_agents_own_contribution():
 def test_state_critic_gets_world_frame_displacements():
     """The same relative turn means different moves for agents facing different ways; the
     state critic's action input is the world-frame displacement (s / S)(cos, sin)."""
-    from owc_policy.learning.policy import critic_action
+    from owc_policy.learning.actions import critic_action
     md = torch.tensor([0.2, 0.2])
     a = critic_action(torch.tensor([math.pi / 2, math.pi / 2]), torch.tensor([0.2, 0.1]), md,
                       torch.tensor([0.0, math.pi / 2]))
@@ -360,7 +361,7 @@ def test_actor_knows_which_history_slots_are_real():
     """At an episode's first step the T slots are copies of the reset frame; standing still
     for T - 1 steps must not look the same (history_mask): the step count since reset()
     sets the validity input, and a reset clears it."""
-    from owc_policy.learning.policy import history_valid
+    from owc_policy.learning.actions import history_valid
     assert history_valid(torch.tensor([0, 1, 2, 7]), 3).tolist() == [
         [0, 0, 1], [0, 1, 1], [1, 1, 1], [1, 1, 1]]
     cfg, env, pol, learner = _learner(num_envs=2, history_mask=True)
@@ -415,7 +416,7 @@ def test_critic_geometry_is_the_post_move_layout():
     a, e = env.n_agents, env.n_entities
     state = torch.zeros(1, env.state_dim)
     state[0, :2 * e] = torch.arange(2 * e, dtype=torch.float32) / 10.0
-    from owc_policy.learning.policy import critic_action
+    from owc_policy.learning.actions import critic_action
     s = torch.tensor([[0.2, 0.0, 0.1]], requires_grad=True)
     act = critic_action(torch.zeros(1, a), s, pol.max_dist, torch.zeros(1, a))  # heading +x
     geo = learner._geometry(state, act).reshape(1, a, e, 3)

@@ -11,7 +11,8 @@ from owc_policy.learning.evaluate import env_config
 from owc_policy.learning.features import EnvSpec
 from owc_policy.learning.fg_train import params_of
 from owc_policy.learning.learners import make_learner, record_step
-from owc_policy.learning.policy import Policy, wrap
+from owc_policy.learning.actions import wrap
+from owc_policy.learning.policy import Policy
 from owc_policy.learning.ppo import ReturnNorm, state_value
 from owc_policy.learning.train import train
 from owc_sim.core import make_env

@@ -143,7 +143,7 @@ class TrainConfig(World):
     without them it stops on landmarks (results/README.md, DDPG critic without comm)."""
     world_frame_actions: bool = True
     """Ours: the state critic reads each agent's action in the world frame (absolute heading
-    and displacement, policy.critic_action) like the positions it reads, instead of the
+    and displacement, actions.critic_action) like the positions it reads, instead of the
     turn relative to the agent's own view, which Q would have to rotate by the view
     direction itself (measured in results/ablation.md)."""
     critic_geometry: bool = True

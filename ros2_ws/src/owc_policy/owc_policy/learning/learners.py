@@ -28,13 +28,15 @@ from torch import nn
 
 from owc_sim.core.env import state_positions
 
+from .actions import clip_s_output, critic_action, history_valid, squash
 from .config import TrainConfig
 from .features import EnvSpec, obs_vectors
 from .fg_train import FGTrainer, params_of
 from .learner_state import add_row, load_opts, opts_state, scale_lr
-from .policy import Policy, TeamModel, clip_s_output, critic_action, history_valid, squash
+from .policy import Policy
 from .ppo import PPOLearner
 from .replay import ReplayBuffer
+from .team import TeamModel
 
 
 def record_step(learner, policy: Policy, obs, act_info: dict, reward, prev_reward, done,

@@ -4,7 +4,7 @@
   actor and the critic of a team (the critic trains it, the actor reads it detached).
 - ``MLP``: n linear layers (ReLU between), used for actor / critic (5 x 256) and f / g (4 x 256).
 - ``Actor``: [conv features, own state, communication features (, theta)] -> linear outputs
-  (the caller clips them to [-1, 1], policy.squash).
+  (the caller clips them to [-1, 1], actions.squash).
   vc: one output (s); base: two (theta, s).
 - ``Critic``: centralised (MADDPG / R-MADDPG: all agents' features and actions -> one Q per team
   agent) or decentralised (DDPG: own features and action -> own Q).

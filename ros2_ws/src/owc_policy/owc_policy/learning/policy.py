@@ -1,16 +1,11 @@
-"""Per-team models and the ``Policy`` that acts (training, evaluation and the ROS node).
+"""The ``Policy`` that acts (training, evaluation and the ROS node): every team's models
+(team.TeamModel) and ``act``, *the* acting code. The trainer, the evaluator and the policy
+node all call it, so the 36-angle search is the same everywhere.
 
-A team (good agents; the adversary) owns one conv encoder, an actor, a critic and -- with
-method vc -- f and g. ``Policy.act(obs)`` is *the* acting code: the trainer, the evaluator and
-the policy node all call it, so the 36-angle search is the same everywhere.
-
-Action pipeline per agent (Sec. III-A / III-D): choose the new view direction theta (vc: f/g
-search over N_D candidates relative to the current view; base: the actor's first output,
-pi * u wrapped), then the distance s = S * (clip(u, -1, 1) + 1) / 2 along theta. The actor's
-outputs u are linear (no tanh): a clip keeps the slope of s in u at 1 up to both ends, so the
-critic's gradient can stop an agent exactly (a tanh saturated; issue 13), and the actor loss
-pulls outputs that leave [-1, 1] back (TrainConfig.action_penalty). The env receives the
-absolute theta = view_dir + theta_rel.
+Per agent and step (Sec. III-A / III-D): vc searches the new view direction over N_D
+candidates relative to the current view (vc.search; a random candidate while exploring),
+base takes it from the actor; the actor gives the distance along it (actions.squash). The
+env receives the absolute theta = view_dir + theta_rel.
 """
 from __future__ import annotations
 
@@ -21,14 +16,11 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import torch
 from torch import nn
 
+from .actions import clip_s_output, gaussian_logp, history_valid, squash, wrap
 from .config import TrainConfig
 from .features import EnvSpec, g_history, obs_vectors, scan_bearings, with_memory
-from .networks import AttentionComm, ConvEncoder, Critic, FNet, FNetTheta, GNet, MLP
+from .team import TeamModel
 from .vc import candidate_angles, search
-
-
-def wrap(x: torch.Tensor) -> torch.Tensor:
-    return torch.remainder(x + math.pi, 2 * math.pi) - math.pi
 
 
 def with_lstm_state(hist: torch.Tensor, hist_g: torch.Tensor,
@@ -39,121 +31,6 @@ def with_lstm_state(hist: torch.Tensor, hist_g: torch.Tensor,
     """
     h = h.detach().to(hist.dtype)
     return torch.cat([h, hist], -1), torch.cat([h, hist_g], -1)
-
-
-class TeamModel(nn.Module):
-    def __init__(self, cfg: TrainConfig, spec: EnvSpec, agents: List[int], method: str) -> None:
-        super().__init__()
-        self.agents = list(agents)
-        self.method = method
-        self.algo = cfg.algo
-        a, m, t = spec.n_agents, spec.n_entities, spec.history
-        self.encoder = ConvEncoder(3 * t, spec.scan_width, cfg.conv_filters, cfg.conv_kernel,
-                                   cfg.conv_layers, cfg.conv_stride, cfg.conv_padding)
-        feat = self.encoder.out_dim
-        self.lstm: Optional[nn.LSTMCell] = None
-        if cfg.algo == "rmaddpg":
-            self.lstm = nn.LSTMCell(feat, cfg.lstm_hidden)
-            feat = cfg.lstm_hidden
-        self.attn: Optional[AttentionComm] = None
-        if cfg.algo == "marl_trans":
-            self.attn = AttentionComm(feat + spec.state_dim, 5 + m, cfg.mlp_hidden,
-                                      cfg.attn_heads)
-            self.agent_dim = feat + spec.state_dim + self.attn.out_dim
-        else:
-            self.agent_dim = feat + spec.state_dim + spec.comm_dim
-        # DDPG's critic reads x[..., :ddpg_critic_dim]: x = [z, state, comm] (head_input), less
-        # its trailing comm part without ddpg_critic_comm
-        self.ddpg_critic_dim = self.agent_dim - (0 if cfg.ddpg_critic_comm else spec.comm_dim)
-        self.n_act = 1 if method == "vc" else 2
-        self.history_mask = cfg.history_mask
-        extra = (2 if method == "vc" else 0) + (t if cfg.history_mask else 0)
-        self.actor = MLP(self.agent_dim + extra, self.n_act, cfg.mlp_hidden, cfg.mlp_layers)
-        if cfg.algo == "marl_trans":
-            self.log_std = nn.Parameter(torch.full((self.n_act,), -0.5))
-            if cfg.ppo_value == "state":  # V(true state, t / T) -> one value per team agent
-                if spec.world_state_dim < 1:
-                    raise ValueError("ppo_value 'state' needs EnvSpec.world_state_dim")
-                self.critic = MLP(spec.world_state_dim + 1, len(agents), cfg.mlp_hidden,
-                                  cfg.mlp_layers)
-            else:                         # a value head on the actor's input
-                self.critic = MLP(self.agent_dim + extra, 1, cfg.mlp_hidden, cfg.mlp_layers)
-        elif cfg.algo == "ddpg":  # decentralised: own features + action
-            self.critic = Critic(self.ddpg_critic_dim + 3, 1, cfg.mlp_hidden, cfg.mlp_layers)
-        elif cfg.critic_input == "state":  # centralised, asymmetric: true state + all actions
-            if spec.world_state_dim < 1:
-                raise ValueError("critic_input 'state' needs EnvSpec.world_state_dim")
-            if cfg.critic_geometry and not cfg.world_frame_actions:
-                raise ValueError("critic_geometry needs world_frame_actions (displacements)")
-            act_dim = STATE_ACTION_DIM if cfg.world_frame_actions else 3
-            geo = a * m * 3 if cfg.critic_geometry else 0  # learners._geometry
-            self.critic = Critic(spec.world_state_dim + a * act_dim + geo, len(agents),
-                                 cfg.mlp_hidden, cfg.mlp_layers)
-        else:  # centralised: every agent's features and action -> Q per team agent
-            self.critic = Critic(a * (self.agent_dim + 3), len(agents), cfg.mlp_hidden,
-                                 cfg.mlp_layers)
-        self.f: Optional[nn.Module] = None
-        self.g: Optional[GNet] = None
-        if method == "vc":
-            hist = spec.state_dim + spec.comm_dim
-            extra_f = spec.bearing_dim if cfg.f_scan_bearings else 0
-            k = cfg.vc_memory  # features.with_memory: K inputs and K - 1 validity flags
-            h_in = cfg.lstm_hidden if cfg.fg_lstm_state else 0  # with_lstm_state, in front
-            if cfg.f_theta_input:
-                if not cfg.f_scan_bearings:
-                    raise ValueError("f_theta_input needs f_scan_bearings (it turns them)")
-                self.f = FNetTheta(h_in + hist + extra_f, extra_f, m,
-                                   candidate_angles(cfg.n_directions), cfg.fg_hidden,
-                                   cfg.fg_layers)
-            else:
-                self.f = FNet(h_in + k * (hist + extra_f) + k - 1, m, cfg.n_directions,
-                              cfg.fg_hidden, cfg.fg_layers)
-            extra_g = spec.g_bearing_dim if cfg.g_scan_bearings else 0
-            self.g = GNet(h_in + k * (hist + extra_g) + k - 1, m, cfg.fg_hidden, cfg.fg_layers,
-                          cfg.g_theta_input)
-
-    # -- feature pipeline --------------------------------------------------------------
-    def features(self, scan_in, state, comm, rnn=None):
-        """[.., C, W], [.., S], [.., Cm] (+ LSTM state ([.., H], [.., H])) -> x [.., D], new rnn."""
-        z = self.encoder(scan_in)
-        new_rnn = None
-        if self.lstm is not None:
-            lead = z.shape[:-1]
-            if rnn is None:
-                zero = z.new_zeros(*lead, self.lstm.hidden_size)
-                rnn = (zero, zero)
-            h, c = self.lstm(z.reshape(-1, z.shape[-1]),
-                             (rnn[0].reshape(-1, rnn[0].shape[-1]),
-                              rnn[1].reshape(-1, rnn[1].shape[-1])))
-            h, c = h.reshape(*lead, -1), c.reshape(*lead, -1)
-            z, new_rnn = h, (h, c)
-        return self.head_input(z, state, comm), new_rnn
-
-    def head_input(self, z, state, comm):
-        if self.attn is None:
-            return torch.cat([z, state, comm], -1)
-        lead = z.shape[:-1]
-        q = torch.cat([z, state], -1).reshape(-1, z.shape[-1] + state.shape[-1])
-        n_tok = comm.shape[-1]
-        d = self.attn.kv.in_features
-        msgs = comm.reshape(-1, n_tok // d, d)
-        mask = msgs[..., 0] > 0.5
-        ctx = self.attn(q, msgs, mask).reshape(*lead, -1)
-        return torch.cat([z, state, ctx], -1)
-
-    def actor_input(self, x: torch.Tensor, theta_rel: Optional[torch.Tensor],
-                    valid: Optional[torch.Tensor] = None) -> torch.Tensor:
-        """x [.., n, D] (+ cos, sin of theta_rel [.., n] for vc) (+ history validity
-        [.., T] of each env, TrainConfig.history_mask).
-        """
-        parts = [x]
-        if self.method == "vc":
-            parts += [torch.cos(theta_rel)[..., None], torch.sin(theta_rel)[..., None]]
-        if self.history_mask:
-            if valid is None:
-                raise ValueError("this policy reads the history validity: pass valid")
-            parts.append(valid[..., None, :].expand(*x.shape[:-1], valid.shape[-1]))
-        return torch.cat(parts, -1)
 
 
 def obs_to(obs, device: torch.device):
@@ -168,73 +45,6 @@ def obs_to(obs, device: torch.device):
         if torch.is_tensor(v):
             setattr(out, k, v.to(device, non_blocking=True))
     return out
-
-
-def gaussian_logp(x: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
-    """log N(x; mean, exp(log_std)) summed over the last dim (MARL-TRANS's policy: acting
-    records it, PPO's ratio recomputes it).
-    """
-    std = log_std.exp()
-    return (-((x - mean) ** 2) / (2 * std ** 2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
-
-
-def history_valid(steps: torch.Tensor, history: int) -> torch.Tensor:
-    """steps [B] since the episode's reset -> [B, T] float: 1 where the history slot (oldest
-    first) holds an observation of this episode, 0 where it is a copy of the reset frame.
-    """
-    j = torch.arange(history, device=steps.device)
-    return (steps[:, None] >= history - 1 - j).float()
-
-
-def s_slot(method: str) -> int:
-    """Where s is in the actor's output u: vc u = (s,), base u = (theta, s)."""
-    return 0 if method == "vc" else 1
-
-
-def clip_s_output(u: torch.Tensor, method: str) -> torch.Tensor:
-    """u with its s slot clipped to [-1, 1] (theta's slot of base is periodic: left as is)."""
-    slot = s_slot(method)
-    out = u.clone()
-    out[..., slot] = u[..., slot].clamp(-1, 1)
-    return out
-
-
-def squash(u: torch.Tensor, method: str, max_dist: torch.Tensor,
-           theta_rel: Optional[torch.Tensor] = None, straight_through: bool = False
-           ) -> Tuple[torch.Tensor, torch.Tensor]:
-    """Actor output u (linear, noise added; [-1, 1] is the used range) -> (theta_rel rad, s m).
-    vc: u = (s,); base: u = (theta, s), theta_rel = wrap(pi u) (periodic, slope pi).
-    straight_through: the clip passes its gradient as if it were the identity (values are
-    clipped all the same), so an output past an end still learns which way Q wants it.
-    """
-    if method != "vc":
-        theta_rel = wrap(math.pi * u[..., 0])
-    s_unit = u[..., s_slot(method)]
-    clipped = s_unit.clamp(-1, 1)
-    if straight_through:
-        clipped = s_unit + (clipped - s_unit).detach()
-    s = max_dist * (clipped + 1) / 2
-    return theta_rel, s
-
-
-def critic_action(theta_rel: torch.Tensor, s: torch.Tensor, max_dist: torch.Tensor,
-                  view_dir: Optional[torch.Tensor] = None):
-    """Action as a critic input. Without view_dir: [.., 3] = cos, sin of theta_rel, s scaled
-    to [-1, 1] (the features critics, which see the agent's own frame). With view_dir (the
-    state critic, which sees the world frame): [.., 5] = cos, sin of the absolute heading
-    view_dir + theta_rel, s scaled to [-1, 1], and the displacement (s / S)(cos, sin): where
-    the agent moves, in the frame of the positions the critic reads, so Q need not learn to
-    rotate the relative angle by the view direction.
-    """
-    if view_dir is None:
-        return torch.stack([torch.cos(theta_rel), torch.sin(theta_rel), 2 * s / max_dist - 1],
-                           -1)
-    c, sn = torch.cos(view_dir + theta_rel), torch.sin(view_dir + theta_rel)
-    frac = s / max_dist
-    return torch.stack([c, sn, 2 * frac - 1, frac * c, frac * sn], -1)
-
-
-STATE_ACTION_DIM = 5  # critic_action with view_dir
 
 
 class Policy(nn.Module):

@@ -22,12 +22,14 @@ from typing import Dict, Optional
 import torch
 from torch import nn
 
+from .actions import gaussian_logp, history_valid
 from .config import TrainConfig
 from .features import EnvSpec, obs_vectors
 from .fg_train import FGTrainer, params_of
 from .learner_state import add_row, load_opts, opts_state, scale_lr
-from .policy import Policy, TeamModel, gaussian_logp, history_valid
+from .policy import Policy
 from .replay import ReplayBuffer
+from .team import TeamModel
 
 
 class ReturnNorm:

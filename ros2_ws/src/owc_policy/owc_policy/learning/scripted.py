@@ -24,8 +24,8 @@ from typing import List, Sequence
 
 import torch
 
+from .actions import wrap
 from .features import entity_pixels
-from .policy import wrap
 
 
 class ScriptedSpread:

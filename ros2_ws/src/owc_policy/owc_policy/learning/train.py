@@ -28,11 +28,12 @@ import torch
 from tqdm import tqdm
 
 from . import checkpoint as ckpt
+from .actions import wrap
 from .config import TrainConfig
 from .evaluate import env_config, evaluate
 from .features import EnvSpec
 from .learners import make_learner, record_step
-from .policy import Policy, wrap
+from .policy import Policy
 from .tb import ScalarWriter
 
 
