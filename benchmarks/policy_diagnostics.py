@@ -13,6 +13,9 @@ agent-step:
   than 0.1 m from every one (a policy that cannot stop keeps s_on_m near s_far_m),
 - ``pinned_full`` / ``pinned_stop`` (learned policies): the share of agent-steps whose
   actor output for s lies past +1 / below -1 (clipped: full speed S / standing still),
+- ``u_s_q10`` / ``u_s_q50`` / ``u_s_q90`` (learned policies): quantiles of that raw output
+  (how far past an end it sits: exploration noise of std sigma brings an output at 1 + x
+  back inside the range on a share Phi(-x / sigma) of the steps),
 - the success at step 20 and "reached at any step".
 Last stdout line: one JSON object.
 """
@@ -52,6 +55,7 @@ def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
         n.update(pinned_full=[0, 0], pinned_stop=[0, 0])
     slot = s_slot(cfg.method)
     reached, s_by_place = None, {"s_on_m": [], "s_far_m": []}
+    u_values = []
     for _ in range(cfg.max_steps):
         pos = env.world.pos
         d_al = torch.cdist(pos[:, :a], pos[:, a:])                     # [B, A, L] m
@@ -59,6 +63,7 @@ def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
         if learned:
             act, info = policy.act(obs, deterministic=True, return_info=True)
             u_s = info["u"][..., slot]                                  # [B, A] s pre-clip
+            u_values.append(u_s.flatten())
             for key, hit in (("pinned_full", u_s > 1), ("pinned_stop", u_s < -1)):
                 n[key][0] += int(hit.sum())
                 n[key][1] += u_s.numel()
@@ -84,6 +89,10 @@ def diagnose(policy, cfg, episodes: int, seed: int) -> dict:
     for key, parts in s_by_place.items():
         values = torch.cat(parts)
         out[key] = round(float(values.median()), 4) if len(values) else float("nan")
+    if u_values:
+        u_all = torch.cat(u_values)
+        for q in (10, 50, 90):
+            out[f"u_s_q{q}"] = round(float(torch.quantile(u_all, q / 100)), 3)
     out.update(success=round(100 * float(info["success"].mean()), 1),
                reached_any=round(100 * float(reached.float().mean()), 1))
     return out
@@ -114,7 +123,8 @@ def main() -> None:
     machine = machine_info(1)
     out = diagnose(policy, cfg, args.episodes, args.seed)
     for k, v in out.items():
-        print(f"{k:12s} {v:6.3f} m" if k.endswith("_m") else f"{k:12s} {v:6.1f} %")
+        unit = " m" if k.endswith("_m") else ("" if k.startswith("u_s_") else " %")
+        print(f"{k:12s} {v:6.3f}{unit}" if unit != " %" else f"{k:12s} {v:6.1f} %")
     print(json.dumps({"checkpoint": args.checkpoint or f"scripted/{args.scripted}",
                       "machine": machine, **out},
                      sort_keys=True))

@@ -3,6 +3,7 @@ time-limit truncation bootstraps, no contact penalty for a standing agent, an s 
 any value with a gradient at the ends, the asymmetric state critic, theta' from the greedy
 search, delayed actor updates, and the options added while fixing them (g's labels are in
 test_vc_labels.py)."""
+import json
 import math
 from types import SimpleNamespace
 
@@ -364,6 +365,25 @@ def test_straight_through_clip_keeps_a_gradient_past_the_end():
     u2 = u.detach().clone().requires_grad_(True)
     squash(u2, "vc", md, torch.zeros(3))[1].sum().backward()
     assert u2.grad[:, 0].tolist() == pytest.approx([0.0, 0.0, 0.1])  # plain clip: dead zone
+
+
+def test_inward_only_clip_drops_the_push_further_past_the_end():
+    """Past +1 a gradient asking for more s (descent would raise u) is dropped, one asking
+    for less passes; inside the range both pass; values are clipped as before."""
+    md = torch.tensor([0.2])
+    u = torch.tensor([[1.5], [1.5], [0.0], [-1.5], [-1.5]], requires_grad=True)
+    _, s = squash(u, "vc", md, torch.zeros(5), straight_through=True, inward_only=True)
+    assert s.detach().tolist() == pytest.approx([0.2, 0.2, 0.1, 0.0, 0.0])
+    (s * torch.tensor([-1.0, 1.0, -1.0, 1.0, -1.0])).sum().backward()  # loss weights
+    # d loss / d u = weight * S / 2: outward (u > 1, grad < 0; u < -1, grad > 0) -> 0
+    assert u.grad[:, 0].tolist() == pytest.approx([0.0, 0.1, -0.1, 0.0, -0.1])
+    with pytest.raises(ValueError, match="straight_through"):
+        squash(u, "vc", md, torch.zeros(5), inward_only=True)
+    with pytest.raises(ValueError, match="--straight-through true"):
+        TrainConfig(st_inward_only=True, straight_through=False)
+    old = json.loads(TrainConfig().to_json())
+    del old["st_inward_only"]                         # a config.json of an older run
+    assert TrainConfig.from_dict(old).st_inward_only is False
 
 
 def test_critic_geometry_is_the_post_move_layout():

@@ -50,19 +50,41 @@ def clip_s_output(u: torch.Tensor, method: str) -> torch.Tensor:
     return out
 
 
+class _InwardClip(torch.autograd.Function):
+    """clamp(u, -1, 1) whose gradient is the identity inside the range and, past an end, only
+    where a descent step (u -= lr * grad) moves u back towards the range; outward it is 0."""
+
+    @staticmethod
+    def forward(ctx, u: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(u)
+        return u.clamp(-1, 1)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (u,) = ctx.saved_tensors
+        outward = ((u > 1) & (grad < 0)) | ((u < -1) & (grad > 0))
+        return torch.where(outward, torch.zeros_like(grad), grad)
+
+
 def squash(u: torch.Tensor, method: str, max_dist: torch.Tensor,
-           theta_rel: Optional[torch.Tensor] = None, straight_through: bool = False
-           ) -> Tuple[torch.Tensor, torch.Tensor]:
+           theta_rel: Optional[torch.Tensor] = None, straight_through: bool = False,
+           inward_only: bool = False) -> Tuple[torch.Tensor, torch.Tensor]:
     """Actor output u (linear, noise added; [-1, 1] is the used range) -> (theta_rel rad, s m).
     vc: u = (s,); base: u = (theta, s), theta_rel = wrap(pi u) (periodic, slope pi).
     straight_through: the clip passes its gradient as if it were the identity (values are
     clipped all the same), so an output past an end still learns which way Q wants it.
+    inward_only (with straight_through; TrainConfig.st_inward_only): past an end only the
+    part of that gradient that points back into [-1, 1] passes (_InwardClip).
     """
+    if inward_only and not straight_through:
+        raise ValueError("inward_only is a variant of straight_through: set both")
     if method != "vc":
         theta_rel = wrap(math.pi * u[..., 0])
     s_unit = u[..., s_slot(method)]
     clipped = s_unit.clamp(-1, 1)
-    if straight_through:
+    if inward_only:
+        clipped = _InwardClip.apply(s_unit)
+    elif straight_through:
         clipped = s_unit + (clipped - s_unit).detach()
     s = max_dist * (clipped + 1) / 2
     return theta_rel, s

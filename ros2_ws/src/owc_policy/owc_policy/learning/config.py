@@ -160,6 +160,18 @@ class TrainConfig(World):
     still clipped), so an output past -1 still learns which way Q wants it; with a plain
     clip, 26 % of the agent-steps of the 1.8M-step run sat in the clip's dead zone. Measured
     together with ``critic_geometry`` (see there)."""
+    st_inward_only: bool = False
+    """Ours (with ``straight_through``): past an end of [-1, 1] the clip passes only the part
+    of Q's gradient that points back into the range; the part pushing further out is
+    dropped (like Hausknecht and Stone's inverted gradients for bounded actions, 2016,
+    without the scaling inside the range). Why: with the plain straight-through, where Q
+    says "faster" the raw s output walks ever further past +1 (its action_penalty
+    balances it only far out), and then exploration noise no longer brings a step below
+    full speed, so the replay holds no slower step for the critic to learn that stopping
+    pays. DDPG OWC + vc nocc seed 1 ended at 35.3 % (0.2 m: 82.2 %) with 99.5 % of its
+    agent-steps at full speed and the raw output at 3.2 / 4.9 / 6.4 (10 / 50 / 90 %
+    quantiles; benchmarks/policy_diagnostics.py); seed 0 of that cell, unpinned, had -3.8
+    / -1.6 / +1.8."""
     action_penalty: float = 0.1
     """Ours: weight of mean(relu(|u| - 1)^2) in the actor loss. The actor's outputs u are used
     clipped to [-1, 1] (s = S (u + 1) / 2), so the gradient of Q reaches every s in [0, S] in
@@ -452,6 +464,9 @@ class TrainConfig(World):
         if self.g_theta_input and self.vc_aim != "view":
             raise ValueError(f"--vc-aim={self.vc_aim!r}: a g with theta input (--g-theta-input) "
                              "scores every candidate itself; use --vc-aim view")
+        if self.st_inward_only and not self.straight_through:
+            raise ValueError("--st-inward-only true changes how the straight-through clip "
+                             "passes its gradient; it needs --straight-through true")
         if self.vc_memory > 1 and self.f_theta_input:
             raise ValueError(f"--vc-memory={self.vc_memory}: f_theta_input turns the newest "
                              "scan bearings per candidate and reads no memory; use one of them")
@@ -502,7 +517,8 @@ class TrainConfig(World):
 ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": False,
                "vc_score": "map", "vc_memory": 1, "explore_clipped": False,
                "fg_lstm_state": False, "ppo_value": "shared",
-               "ppo_value_norm": False, "ddpg_critic_comm": True}
+               "ppo_value_norm": False, "ddpg_critic_comm": True,
+               "st_inward_only": False}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them

@@ -280,7 +280,8 @@ class OffPolicyLearner:
         with self._amp():
             pre = team.actor(team.actor_input(xa[:, sel], th_own, bt["valid"])).float()
         tr, sd = squash(pre, team.method, md[sel], th_own,
-                        straight_through=self.cfg.straight_through)
+                        straight_through=self.cfg.straight_through,
+                        inward_only=self.cfg.st_inward_only)
         act_pi = bt["act"].clone()
         act_pi[:, sel] = critic_action(tr, sd, md[sel], None if vd is None else vd[:, sel])
         qa = self._q(team, self._critic_in(team, xa, bt["ws"], act_pi))
