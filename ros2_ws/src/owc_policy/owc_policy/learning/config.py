@@ -140,7 +140,10 @@ class TrainConfig(World):
     messages (the actor keeps them), so Q cannot be fitted to teammates' reported positions
     in place of the agent's own scan. True: the paper's critic on the actor's whole input.
     With the messages in it DDPG Full + vc pinned s at full speed on both seeds (36.4 %);
-    without them it stops on landmarks (results/README.md, DDPG critic without comm)."""
+    without them both seeds stop on landmarks (86.4 %), OWC + vc seed 0 and none + vc seed
+    0 too (86.8 / 87.6), but OWC + vc seed 1 pinned all the same (35.3 %; see
+    ``st_inward_only``): the messages made the trap likelier, they are not its only cause
+    (results/README.md, DDPG critic without comm)."""
     world_frame_actions: bool = True
     """Ours: the state critic reads each agent's action in the world frame (absolute heading
     and displacement, actions.critic_action) like the positions it reads, instead of the
