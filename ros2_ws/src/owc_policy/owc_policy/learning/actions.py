@@ -52,7 +52,8 @@ def clip_s_output(u: torch.Tensor, method: str) -> torch.Tensor:
 
 class _InwardClip(torch.autograd.Function):
     """clamp(u, -1, 1) whose gradient is the identity inside the range and, past an end, only
-    where a descent step (u -= lr * grad) moves u back towards the range; outward it is 0."""
+    where a descent step (u -= lr * grad) moves u back towards the range; outward it is 0.
+    """
 
     @staticmethod
     def forward(ctx, u: torch.Tensor) -> torch.Tensor:
