@@ -174,7 +174,12 @@ class TrainConfig(World):
     pays. DDPG OWC + vc nocc seed 1 ended at 35.3 % (0.2 m: 82.2 %) with 99.5 % of its
     agent-steps at full speed and the raw output at 3.2 / 4.9 / 6.4 (10 / 50 / 90 %
     quantiles; benchmarks/policy_diagnostics.py); seed 0 of that cell, unpinned, had -3.8
-    / -1.6 / +1.8."""
+    / -1.6 / +1.8. Measured (``paper_grid.py --recipe noccin``, DDPG OWC + vc, the cell's
+    800K schedule, 10K episodes): seed 1 35.3 -> 56.8 %, seed 0 86.8 -> 70.2 %. The raw
+    output now stays at the ends (quantiles -1.0 / -1.0 / +1.0) and full speed falls to
+    10-13 % of the steps, but the agents stand still far from every landmark on 36 % of
+    their steps (12 % before) and reach fewer landmarks at any step (67-78 %, 94 %): the
+    same trade as ``explore_clipped``. Off: DDPG's critic, not the clip, decides s badly."""
     action_penalty: float = 0.1
     """Ours: weight of mean(relu(|u| - 1)^2) in the actor loss. The actor's outputs u are used
     clipped to [-1, 1] (s = S (u + 1) / 2), so the gradient of Q reaches every s in [0, S] in
