@@ -56,7 +56,10 @@ RECIPES = {"km3": Recipe("--g-label known_matching --vc-memory 3",
                           "critic without comm (the default)", ("ddpg",), ("vc", "base")),
            "noccin": Recipe("--ddpg-critic-comm false --st-inward-only true",
                             {"ddpg_critic_comm": False, "st_inward_only": True},
-                            "critic without comm + inward clip", ("ddpg",), ("vc", "base"))}
+                            "critic without comm + inward clip", ("ddpg",), ("vc", "base")),
+           "dst": Recipe("--ddpg-critic-comm false --ddpg-critic-state true",
+                         {"ddpg_critic_comm": False, "ddpg_critic_state": True},
+                         "critic on the true state", ("ddpg",), ("vc", "base"))}
 # The flags the grid's cells without a recipe train with where a default changed after the
 # archived cells were trained (config.py's defaults moved on; a cell name keeps meaning the one
 # experiment it was): MARL-TRANS's grid5 cells regress raw value targets, ppo_value_norm

@@ -15,10 +15,11 @@ Grids (every cell = one training run + one batched evaluation of its final check
 ``--recipe`` trains the selected simple_spread cells that a recipe of ours applies to
 (grid_report.RECIPES: km3 for vc cells, vn = normalised value targets for MARL-TRANS, nocc =
 DDPG's critic without the messages, noccin = that and the inward-only straight-through clip,
-TrainConfig.st_inward_only) with it instead, as cells <cell>_<recipe> with rows of
-their own in table1.md. Where a default moved on after the archived cells were trained, the
-cells without a recipe keep the old flags (grid_report.PINNED: MARL-TRANS's raw value
-targets and DDPG's critic with comm, so vn and nocc are today's defaults):
+TrainConfig.st_inward_only, dst = DDPG's critic on the true state, ddpg_critic_state) with
+it instead, as cells <cell>_<recipe> with rows of their own in table1.md. Where a default
+moved on after the archived cells were trained, the cells without a recipe keep the old flags
+(grid_report.PINNED: MARL-TRANS's raw value targets and DDPG's critic with comm, so vn and
+nocc are today's defaults):
 
     .venv/bin/python benchmarks/paper_grid.py --only main --methods vc --recipe km3 \
         --steps 800000 --seeds 0 1 2 --episodes 10000 --jobs 2

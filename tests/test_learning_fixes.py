@@ -12,28 +12,12 @@ import torch
 
 from owc_policy.learning.config import TrainConfig
 from owc_policy.learning.actions import squash
-from owc_policy.learning.learners import record_step
 from owc_policy.learning.replay import ReplayBuffer
 from owc_policy.learning.train import train
 from owc_sim.core import EnvConfig, make_env
 
-from learning_helpers import SMALL, small_learner as _learner
+from learning_helpers import SMALL, fill_episode as _fill_episode, small_learner as _learner
 
-
-def _fill_episode(env, pol, learner):
-    """One 2-step episode of every env, recorded as train.py does (final row at the end)."""
-    obs, state = env.reset(), env.state()
-    prev = torch.full((env.batch_size, env.n_agents), float("nan"))
-    last_pos = None
-    for _ in range(env.cfg.max_steps):
-        act, info = pol.act(obs, deterministic=False, return_info=True)
-        nobs, r, done, _ = env.step(act)
-        nstate = env.state()
-        record_step(learner, pol, obs, info, r, prev, done, state, nobs, nstate)
-        if done.all():
-            last_pos = nobs.pos.clone()
-        obs, state, prev = nobs, nstate, r
-    return last_pos
 
 
 def test_time_limit_bootstraps_from_the_true_next_state():

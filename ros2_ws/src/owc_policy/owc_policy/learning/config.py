@@ -134,7 +134,8 @@ class TrainConfig(World):
     conv encoder is trained through the actor. ``features`` = the paper's critic on every
     agent's visual features (the encoder is trained by the critic). Issue 13 measured that
     argmax_theta Q of the ``features`` critic pointed no closer to a landmark than chance.
-    DDPG's critic is decentralised and always reads the agent's own features."""
+    DDPG's critic is decentralised: the agent's own features (``ddpg_critic_state``: the
+    true state with its own action only)."""
     ddpg_critic_comm: bool = False
     """Ours: DDPG's decentralised critic reads the conv features and own state only, not the
     messages (the actor keeps them), so Q cannot be fitted to teammates' reported positions
@@ -144,6 +145,15 @@ class TrainConfig(World):
     0 too (86.8 / 87.6), but OWC + vc seed 1 pinned all the same (35.3 %; see
     ``st_inward_only``): the messages made the trap likelier, they are not its only cause
     (results/README.md, DDPG critic without comm)."""
+    ddpg_critic_state: bool = False
+    """Ours (off until measured): DDPG's decentralised critic reads the true world state
+    (``BatchedEnv.state()``), the agent's own world-frame action, its own post-move geometry
+    (every entity relative to where it moves, and the distance, as ``critic_geometry``) and a
+    one-hot of which agent it is, in place of its conv features: the asymmetric critic of
+    ``critic_input`` = state without the teammates' actions, so the learners stay independent
+    (no agent's Q reads another's action) and the conv encoder is trained through the actor.
+    Why: DDPG + vc seeds pinned s at full speed with the features critic, which must infer
+    from one scan how far the landmark is before it can value a slower step."""
     world_frame_actions: bool = True
     """Ours: the state critic reads each agent's action in the world frame (absolute heading
     and displacement, actions.critic_action) like the positions it reads, instead of the
@@ -472,6 +482,14 @@ class TrainConfig(World):
         if self.g_theta_input and self.vc_aim != "view":
             raise ValueError(f"--vc-aim={self.vc_aim!r}: a g with theta input (--g-theta-input) "
                              "scores every candidate itself; use --vc-aim view")
+        if self.ddpg_critic_state and (self.algo != "ddpg" or self.ddpg_critic_comm
+                                       or not self.world_frame_actions):
+            raise ValueError("--ddpg-critic-state true is DDPG's critic on the true state: it "
+                             "needs --algo ddpg, --world-frame-actions true and "
+                             "--ddpg-critic-comm false (it reads no features or messages); "
+                             f"got --algo {self.algo} --world-frame-actions "
+                             f"{self.world_frame_actions} --ddpg-critic-comm "
+                             f"{self.ddpg_critic_comm}")
         if self.st_inward_only and not self.straight_through:
             raise ValueError("--st-inward-only true changes how the straight-through clip "
                              "passes its gradient; it needs --straight-through true")
@@ -526,7 +544,7 @@ ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": Fa
                "vc_score": "map", "vc_memory": 1, "explore_clipped": False,
                "fg_lstm_state": False, "ppo_value": "shared",
                "ppo_value_norm": False, "ddpg_critic_comm": True,
-               "st_inward_only": False}
+               "st_inward_only": False, "ddpg_critic_state": False}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them
@@ -538,4 +556,4 @@ ARCH_FIELDS = ("task", "algo", "method", "adv_method", "n_agents", "scan_width",
                "g_scan_bearings", "g_theta_input",
                "critic_input", "f_theta_input", "history_mask", "world_frame_actions",
                "critic_geometry", "vc_memory", "fg_lstm_state", "ppo_value",
-               "ppo_value_norm", "ddpg_critic_comm")
+               "ppo_value_norm", "ddpg_critic_comm", "ddpg_critic_state")

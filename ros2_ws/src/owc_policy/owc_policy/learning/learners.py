@@ -73,7 +73,8 @@ class OffPolicyLearner:
         self.gen = generator
         # Which loss trains the conv encoder (and LSTM): the critic's when it reads the
         # features, else the actor's (the state critic never sees a scan).
-        self.state_critic = cfg.algo != "ddpg" and cfg.critic_input == "state"
+        self.state_critic = (cfg.ddpg_critic_state if cfg.algo == "ddpg"
+                             else cfg.critic_input == "state")
         self.critic_opts, self.actor_opts = {}, {}
         for ti, t in enumerate(policy.teams):
             enc = [t.encoder, t.lstm]
@@ -131,6 +132,8 @@ class OffPolicyLearner:
     # -- update ---------------------------------------------------------------------------
     def _critic_in(self, team: TeamModel, x: torch.Tensor, state: Optional[torch.Tensor],
                    act: torch.Tensor) -> torch.Tensor:
+        if self.cfg.algo == "ddpg" and self.state_critic:
+            return self._ddpg_state_in(team, state, act)
         if self.cfg.algo == "ddpg":
             sel = team.agents
             own = x[:, sel, :team.ddpg_critic_dim]                    # [N, n, D']
@@ -138,12 +141,25 @@ class OffPolicyLearner:
         if self.state_critic:
             parts = [state, act.reshape(act.shape[0], -1)]           # [N, S + A*5]
             if self.cfg.critic_geometry:
-                parts.append(self._geometry(state, act))
+                parts.append(self._geometry(state, act).flatten(1))  # [N, A*E*3]
             return torch.cat(parts, -1)
         return torch.cat([x, act], -1).reshape(x.shape[0], -1)         # [N, A*(D+3)]
 
+    def _ddpg_state_in(self, team: TeamModel, state: torch.Tensor,
+                       act: torch.Tensor) -> torch.Tensor:
+        """[N, n, S + 5 + E*3 + A]: per team agent the true state, its own world-frame
+        action, its own post-move geometry and its one-hot (TrainConfig.ddpg_critic_state);
+        no teammate's action, so each agent's Q is its own (independent learners).
+        """
+        sel, a = team.agents, self.spec.n_agents
+        n, b = len(sel), state.shape[0]
+        geo = self._geometry(state, act)[:, sel].flatten(2)             # [N, n, E*3]
+        who = torch.eye(a, device=state.device)[sel].expand(b, n, a)     # [N, n, A]
+        return torch.cat([state[:, None].expand(b, n, state.shape[1]), act[:, sel], geo, who],
+                         -1)
+
     def _geometry(self, state: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        """[N, A*E*3]: every entity's position relative to each agent's position after its
+        """[N, A, E, 3]: every entity's position relative to each agent's position after its
         move (world frame, m) and that distance, from the true state and the world-frame
         displacements of ``act`` (TrainConfig.critic_geometry). Differentiable in s, so the
         actor's gradient says directly how far to go.
@@ -153,7 +169,7 @@ class OffPolicyLearner:
         disp = act[..., 3:5] * self.policy.max_dist[:, None]            # [N, A, 2] m
         rel = pos[:, None] - (pos[:, :a] + disp)[:, :, None]            # [N, A, E, 2]
         dist = torch.sqrt((rel * rel).sum(-1, keepdim=True) + 1e-8)
-        return torch.cat([rel, dist], -1).reshape(state.shape[0], -1)
+        return torch.cat([rel, dist], -1)
 
     def _q(self, team: TeamModel, critic_in: torch.Tensor) -> torch.Tensor:
         q = team.critic(critic_in)

@@ -55,6 +55,12 @@ class TeamModel(nn.Module):
                                   cfg.mlp_layers)
             else:                         # a value head on the actor's input
                 self.critic = MLP(self.agent_dim + extra, 1, cfg.mlp_hidden, cfg.mlp_layers)
+        elif cfg.algo == "ddpg" and cfg.ddpg_critic_state:  # true state + own action only
+            if spec.world_state_dim < 1:
+                raise ValueError("ddpg_critic_state needs EnvSpec.world_state_dim")
+            # learners._critic_in: state, own world-frame action, own geometry, agent one-hot
+            self.critic = Critic(spec.world_state_dim + STATE_ACTION_DIM + m * 3 + a, 1,
+                                 cfg.mlp_hidden, cfg.mlp_layers)
         elif cfg.algo == "ddpg":  # decentralised: own features + action
             self.critic = Critic(self.ddpg_critic_dim + 3, 1, cfg.mlp_hidden, cfg.mlp_layers)
         elif cfg.critic_input == "state":  # centralised, asymmetric: true state + all actions
