@@ -153,7 +153,12 @@ class TrainConfig(World):
     ``critic_input`` = state without the teammates' actions, so the learners stay independent
     (no agent's Q reads another's action) and the conv encoder is trained through the actor.
     Why: DDPG + vc seeds pinned s at full speed with the features critic, which must infer
-    from one scan how far the landmark is before it can value a slower step."""
+    from one scan how far the landmark is before it can value a slower step. Measured
+    (``paper_grid.py --recipe dst``, OWC, seeds 0 / 1, 10K episodes): vc 75.5 / 76.1 %
+    (belief 82.9 / 83.2; the features critic had 86.8 / 35.3, seed 1 pinned), base 89.1 /
+    87.7 % (64.6 / 44.6). No seed pins, but base gains far more than vc, so vc < base and
+    the paper's comparison is lost; the vc agents stand still far from every landmark on 29-46
+    % of their steps (benchmarks/policy_diagnostics.py). Off: the paper's DDPG critic."""
     world_frame_actions: bool = True
     """Ours: the state critic reads each agent's action in the world frame (absolute heading
     and displacement, actions.critic_action) like the positions it reads, instead of the
