@@ -59,7 +59,9 @@ RECIPES = {"km3": Recipe("--g-label known_matching --vc-memory 3",
                             "critic without comm + inward clip", ("ddpg",), ("vc", "base")),
            "dst": Recipe("--ddpg-critic-comm false --ddpg-critic-state true",
                          {"ddpg_critic_comm": False, "ddpg_critic_state": True},
-                         "critic on the true state", ("ddpg",), ("vc", "base"))}
+                         "critic on the true state", ("ddpg",), ("vc", "base")),
+           "gf4": Recipe("--g-f-candidates 4", {"g_f_candidates": 4},
+                         "g on f's views of 4 candidates", tuple(ALGOS), ("vc",))}
 # The flags the grid's cells without a recipe train with where a default changed after the
 # archived cells were trained (config.py's defaults moved on; a cell name keeps meaning the one
 # experiment it was): MARL-TRANS's grid5 cells regress raw value targets, ppo_value_norm

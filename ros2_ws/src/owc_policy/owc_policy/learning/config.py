@@ -335,6 +335,16 @@ class TrainConfig(World):
     at 400K with it, 56.1 % without); with the view-only g it does not pay (a 1.0M-step run
     ended at 72.0 %, 10K episodes, below the 78.4 % of the 1.2M run without it); trained with
     ``vc_aim entity``, 74.9 % at 400K with 30 deg against 56.6 % without. Training-time only."""
+    g_f_candidates: int = 0
+    """Ours, beyond the paper: g also learns, on every update, from f's predicted views
+    (its probabilities, detached) of this many random candidate directions per sampled row,
+    each labelled by the probe label of that candidate's direction (the current view
+    direction + theta_k; the matching labels on simple_spread only). Why: eq. 5 teaches g on
+    the true view of the direction taken (teacher forcing) while the search scores f's
+    predictions, and with true views the same g and actor score 93.5 % (OWC) against 85.7 with
+    f's (results/search_diagnostics.md): g learns what f's views of good and bad directions
+    look like, and on the candidates it never took. 0 = off (the paper). Training-time only;
+    each candidate costs one g pass per row (4: about +10 % update time)."""
     vc_aim: str = "view"
     """Where the search turns once g has picked the best predicted view (vc.search): ``view``
     = the middle of the arc of candidates predicting that view (as Algorithm 2 reads: the
@@ -506,6 +516,15 @@ class TrainConfig(World):
             raise ValueError("--fg-lstm-state: f and g read R-MADDPG's LSTM state; it needs "
                              f"--algo rmaddpg and a vc team (got --algo {self.algo} "
                              f"--method {self.method})")
+        if not isinstance(self.g_f_candidates, int) or isinstance(self.g_f_candidates, bool) \
+                or not 0 <= self.g_f_candidates <= self.n_directions:
+            raise ValueError(f"--g-f-candidates={self.g_f_candidates!r}: must be an integer in "
+                             f"[0, n_directions = {self.n_directions}]")
+        if self.g_f_candidates and (self.task != "simple_spread" or self.g_label not in
+                                    ("matching", "known_matching")):
+            raise ValueError("--g-f-candidates labels each candidate with the matching probe; "
+                             "it needs --task simple_spread and --g-label matching or "
+                             f"known_matching (got {self.task}, {self.g_label})")
         label_task, what = LABEL_TASKS.get(self.g_label, (self.task, ""))
         if label_task != self.task:
             raise ValueError(f"--g-label={self.g_label} {what} ({label_task}), not for "
@@ -549,7 +568,8 @@ ADDED_LATER = {"g_scan_bearings": False, "g_cone_deg": None, "g_theta_input": Fa
                "vc_score": "map", "vc_memory": 1, "explore_clipped": False,
                "fg_lstm_state": False, "ppo_value": "shared",
                "ppo_value_norm": False, "ddpg_critic_comm": True,
-               "st_inward_only": False, "ddpg_critic_state": False}
+               "st_inward_only": False, "ddpg_critic_state": False,
+               "g_f_candidates": 0}
 
 
 # Fields that change the shape or meaning of the networks: a checkpoint must match them

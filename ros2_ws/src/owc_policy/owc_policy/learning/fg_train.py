@@ -20,7 +20,7 @@ from .config import PROBE_TARGET_LABELS, TrainConfig
 from .features import EnvSpec, obs_vectors, with_memory
 from .policy import Policy, with_lstm_state
 from .replay import ReplayBuffer
-from .vc import f_loss, g_loss
+from .vc import f_loss, g_candidate_loss, g_loss
 
 
 def params_of(*mods) -> List[nn.Parameter]:
@@ -65,6 +65,25 @@ def matching_cost(agent_pos: torch.Tensor, landmark_pos: torch.Tensor,
     return assignment_costs(agent_pos, landmark_pos, counted)[0].min(-1).values
 
 
+def probe_gains(old: torch.Tensor, new: torch.Tensor, landmarks: torch.Tensor,
+                dirs: torch.Tensor, probe: float,
+                counted: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """[N, A, C] m: how much a probe step of ``probe`` m by agent i alone, from its old
+    position along each of its C unit directions, lowers the cost of the best one-to-one
+    assignment, with the teammates at their new positions (a teammate's move is not agent
+    i's merit). old / new [N, A, 2] m, landmarks [N, A, 2] m, dirs [N, A, C, 2] (cos, sin),
+    counted [N, A(i), A(j)] bool: only these agents count (known_matching), or None.
+    """
+    a = old.shape[1]
+    eye = torch.eye(a, dtype=torch.bool, device=old.device)[None, :, None, :, None]
+    stay = torch.where(eye[:, :, 0], old[:, None], new[:, None])       # [N, A(i), A, 2]
+    moved = torch.where(eye, (old[:, :, None] + probe * dirs)[:, :, :, None],
+                        stay[:, :, None])                              # [N, A(i), C, A, 2]
+    cost_moved = matching_cost(moved, landmarks[:, None, None],
+                               None if counted is None else counted[:, :, None])
+    return matching_cost(stay, landmarks[:, None], counted)[..., None] - cost_moved
+
+
 def best_assignment(agent_pos: torch.Tensor, landmark_pos: torch.Tensor) -> torch.Tensor:
     """[..., A] long: each agent's landmark in the best one-to-one assignment."""
     costs, perms = assignment_costs(agent_pos, landmark_pos)
@@ -105,6 +124,11 @@ class FGTrainer:
         gain, known = self.reward_gain(buf, row, env, nrow, r, pr, o, o2)  # [N, A]: every team
         # the older rows are read and decoded once per update, for every vc team
         past = self.memory_rows(buf, row, env) if self.cfg.vc_memory > 1 else None
+        cand = cand_gain = None
+        if self.cfg.g_f_candidates:  # [N, A, C] candidate indices, drawn as the rows are
+            cand = torch.randint(self.cfg.n_directions, (*gain.shape, self.cfg.g_f_candidates),
+                                 generator=buf.gen).to(gain.device)
+            cand_gain = self.candidate_gains(buf, row, env, nrow, o, o2, cand)
         for ti, opt in self.opts.items():
             team = self.policy.teams[ti]
             sel = team.agents
@@ -125,6 +149,11 @@ class FGTrainer:
             gmask = known[:, sel].reshape(-1)
             theta = self.policy.angles[b.clamp_min(0)] if self.cfg.g_theta_input else None
             lg = g_loss(team.g, hist_g, s_next, y, gmask & (b >= 0), theta)
+            if cand is not None:
+                kk = cand[:, sel].reshape(hist.shape[0], -1)             # [B, C]
+                yc = (cand_gain[:, sel] > self.label_threshold(ti)).reshape(kk.shape)
+                lg = lg + g_candidate_loss(team.g, team.f, hist, hist_g, kk,
+                                           self.policy.angles[kk], yc, gmask & (b >= 0))
             opt.zero_grad()
             (lf + lg).backward()
             opt.step()
@@ -192,25 +221,44 @@ class FGTrainer:
         nstate = buf.get("state", nrow, env)
         pos2 = state_positions(nstate, e)
         lm, new, old = pos2[:, a:], pos2[:, :a], pos[:, :a]
-        cf = new[:, None].repeat(1, a, 1, 1)                            # [N, A(i), A, 2]
-        idx = torch.arange(a, device=cf.device)
-        cf[:, idx, idx] = old
         if self.cfg.g_label in ("matching", "known_matching"):
             # the direction taken is the agent's view direction after the step (state rows
             # end with cos / sin of every agent's view direction)
             vd = state_view_dirs(nstate, e)                            # [N, A, 2] cos, sin
-            probe = cf.clone()
-            probe[:, idx, idx] = old + self.cfg.g_probe * vd
-            counted = None
-            if self.cfg.g_label == "known_matching":
-                counted = known_teammates(o.topology, o.heard, o2.self_topology)
-            gain = matching_cost(cf, lm[:, None], counted) - \
-                matching_cost(probe, lm[:, None], counted)
+            gain = probe_gains(old, new, lm, vd[:, :, None], self.cfg.g_probe,
+                               self.counted(o, o2))[..., 0]
             return gain, torch.ones_like(gain, dtype=torch.bool)
+        cf = new[:, None].repeat(1, a, 1, 1)                            # [N, A(i), A, 2]
+        idx = torch.arange(a, device=cf.device)
+        cf[:, idx, idx] = old
         r_new = SimpleSpread.team_reward(new, lm)                       # [N]
         r_cf = SimpleSpread.team_reward(cf, lm[:, None])                # [N, A]
         gain = r_new[:, None] - r_cf
         return gain, torch.ones_like(gain, dtype=torch.bool)
+
+    def counted(self, o, o2) -> Optional[torch.Tensor]:
+        """The agents whose distances g's matching label counts: [N, A(i), A(j)] bool for
+        known_matching (known_teammates), None (all) for matching.
+        """
+        if self.cfg.g_label != "known_matching":
+            return None
+        return known_teammates(o.topology, o.heard, o2.self_topology)
+
+    def candidate_gains(self, buf: ReplayBuffer, row, env, nrow, o, o2,
+                        cand: torch.Tensor) -> torch.Tensor:
+        """[N, A, C] m: the matching probe gain (reward_gain's) of candidates ``cand``
+        [N, A, C] long: a probe step along the row's view direction + theta_k (the direction
+        candidate k turns to) instead of along the direction taken.
+        """
+        a, e = self.spec.n_agents, self.spec.n_entities
+        state = buf.get("state", row, env)
+        old = state_positions(state, e)[:, :a]                          # [N, A, 2] m
+        pos2 = state_positions(buf.get("state", nrow, env), e)
+        vd = state_view_dirs(state, e)                                  # [N, A, 2] cos, sin
+        phi = torch.atan2(vd[..., 1], vd[..., 0])[..., None] + self.policy.angles[cand]
+        dirs = torch.stack([torch.cos(phi), torch.sin(phi)], -1)        # [N, A, C, 2]
+        return probe_gains(old, pos2[:, :a], pos2[:, a:], dirs, self.cfg.g_probe,
+                           self.counted(o, o2))
 
     def target_gain(self, buf: ReplayBuffer, row, env, nrow, team_gain):
         """g_label "pursuit" (predator_prey) or "guard" (keep_away): (gain [N, A] m, known

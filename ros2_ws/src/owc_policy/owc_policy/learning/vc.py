@@ -75,6 +75,24 @@ def g_loss(g: GNet, hist_g: torch.Tensor, s_next: torch.Tensor, y: torch.Tensor,
     return (err * w).sum() / w.sum().clamp_min(1.0)
 
 
+def g_candidate_loss(g: GNet, f: FNet, hist: torch.Tensor, hist_g: torch.Tensor,
+                     cand: torch.Tensor, theta: torch.Tensor, y: torch.Tensor,
+                     mask: torch.Tensor) -> torch.Tensor:
+    """g on f's predicted views (TrainConfig.g_f_candidates): BCE of g(hist_g, S-hat_k,
+    theta_k) against y_k for C candidates per row, S-hat_k = f's probabilities (detached: this
+    loss trains g only). hist [B, D] f's input, hist_g [B, Dg], cand [B, C] long, theta [B, C]
+    rad relative, y [B, C] bool, mask [B] bool.
+    """
+    with torch.no_grad():
+        p = torch.sigmoid(f(hist))                                     # [B, K, M]
+    s_hat = p.gather(1, cand[..., None].expand(-1, -1, p.shape[-1]))   # [B, C, M]
+    first = g.first_hist(hist_g)[:, None].expand(-1, cand.shape[1], -1)
+    logit = g.from_first(first, with_theta(g, s_hat, theta))           # [B, C]
+    err = F.binary_cross_entropy_with_logits(logit, y.float(), reduction="none").mean(-1)
+    w = mask.float()
+    return (err * w).sum() / w.sum().clamp_min(1.0)
+
+
 @torch.no_grad()
 def search(f: FNet, g: GNet, hist: torch.Tensor, hist_g: torch.Tensor, return_scores=False,
            aim: str = "view", score: str = "map"):
