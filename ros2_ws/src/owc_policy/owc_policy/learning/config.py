@@ -336,15 +336,24 @@ class TrainConfig(World):
     ended at 72.0 %, 10K episodes, below the 78.4 % of the 1.2M run without it); trained with
     ``vc_aim entity``, 74.9 % at 400K with 30 deg against 56.6 % without. Training-time only."""
     g_f_candidates: int = 0
-    """Ours, beyond the paper: g also learns, on every update, from f's predicted views
-    (its probabilities, detached) of this many random candidate directions per sampled row,
-    each labelled by the probe label of that candidate's direction (the current view
-    direction + theta_k; the matching labels on simple_spread only). Why: eq. 5 teaches g on
-    the true view of the direction taken (teacher forcing) while the search scores f's
-    predictions, and with true views the same g and actor score 93.5 % (OWC) against 85.7 with
-    f's (results/search_diagnostics.md): g learns what f's views of good and bad directions
-    look like, and on the candidates it never took. 0 = off (the paper). Training-time only;
-    each candidate costs one g pass per row (4: about +10 % update time)."""
+    """Ours, beyond the paper: g also learns, on every update, from f's predicted views (its
+    probabilities, detached) of this many random candidate directions per sampled row, each
+    labelled by the probe label of that candidate's direction (the current view direction +
+    theta_k; the matching labels on simple_spread only). Why: eq. 5 teaches g on the true view
+    of the direction taken (teacher forcing) while the search scores f's predictions, and with
+    true views the same g and actor score 93.5 % (OWC) against 85.7 with f's
+    (results/search_diagnostics.md): g learns what f's views of good and bad directions look
+    like, and on the candidates it never took. 0 = off (the paper). Training-time only (acting
+    is unchanged); 4 candidates add about 29 ms to an f / g update on one core here (g's own
+    loss: 8 ms; a one-off timing of the losses at the update's 384 rows). Measured (MADDPG OWC
+    + vc, ``paper_grid.py --recipe gf4``, 800K env steps, seeds 0 / 1 / 2, 10K episodes,
+    against the grid cells of the same seeds without it): 87.1 / 87.1 / 87.8 % with ``map``
+    scoring (85.9 / 85.3 / 84.0 without; mean 87.3 against 85.1) and 89.7 / 90.3 / 91.0 % with
+    ``vc_score belief`` (86.4 / 87.6 / 86.9; mean 90.3 against 87.0), where OWC base scores
+    86.1 / 87.5 / 85.1. So the belief search beats base by 4.1 points on the mean, the paper's
+    order (vc > base), though not its +10. Full (seed 0): 87.8 map / 92.8 belief against 87.1 /
+    89.0 without, base 89.5 over 3 seeds (88.5 on seed 0). Off by default so the archived grid
+    cells keep their meaning; its rows are in results/table1.md."""
     vc_aim: str = "view"
     """Where the search turns once g has picked the best predicted view (vc.search): ``view``
     = the middle of the arc of candidates predicting that view (as Algorithm 2 reads: the
