@@ -9,7 +9,7 @@ from owc_policy.learning.config import TrainConfig
 from owc_policy.learning.fg_train import matching_cost, probe_gains
 from owc_policy.learning.vc import g_candidate_loss
 
-from learning_helpers import small_learner
+from learning_helpers import fill_episode, small_learner
 from test_vc_labels import _one_step_gain_args
 
 
@@ -93,8 +93,6 @@ def test_candidate_loss_trains_g_not_f_and_masks_rows():
 def test_fg_update_with_candidates_runs_and_is_seeded():
     """An f / g update with candidates gives the same losses from the same seed, and a
     different g loss than the paper's update alone."""
-    from learning_helpers import fill_episode
-
     def losses(c: int):
         torch.manual_seed(0)
         cfg, env, pol, learner = small_learner(g_f_candidates=c)

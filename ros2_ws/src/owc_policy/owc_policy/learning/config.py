@@ -493,8 +493,9 @@ class TrainConfig(World):
                                  f"{', '.join(allowed)}")
         for name in ("steps", "num_envs", "batch_size", "update_every", "policy_delay",
                      "buffer_size", "n_step", "vc_memory", "log_every", "save_every",
-                     "eval_every"):
-            v, low = getattr(self, name), 0 if name == "eval_every" else 1  # 0: no evaluation
+                     "eval_every", "g_f_candidates"):
+            # 0: no evaluation / no candidate views
+            v, low = getattr(self, name), 0 if name in ("eval_every", "g_f_candidates") else 1
             if not isinstance(v, int) or isinstance(v, bool) or v < low:
                 raise ValueError(f"--{name.replace('_', '-')}={v!r}: must be an integer >= {low}")
         for name in ("gamma", "tau", "lr_actor", "lr_critic", "lr_fg", "lr_final_frac",
@@ -525,10 +526,9 @@ class TrainConfig(World):
             raise ValueError("--fg-lstm-state: f and g read R-MADDPG's LSTM state; it needs "
                              f"--algo rmaddpg and a vc team (got --algo {self.algo} "
                              f"--method {self.method})")
-        if not isinstance(self.g_f_candidates, int) or isinstance(self.g_f_candidates, bool) \
-                or not 0 <= self.g_f_candidates <= self.n_directions:
-            raise ValueError(f"--g-f-candidates={self.g_f_candidates!r}: must be an integer in "
-                             f"[0, n_directions = {self.n_directions}]")
+        if self.g_f_candidates > self.n_directions:
+            raise ValueError(f"--g-f-candidates={self.g_f_candidates}: at most n_directions "
+                             f"= {self.n_directions}")
         if self.g_f_candidates and (self.task != "simple_spread" or self.g_label not in
                                     ("matching", "known_matching")):
             raise ValueError("--g-f-candidates labels each candidate with the matching probe; "

@@ -145,13 +145,14 @@ class FGTrainer:
             b = bins[:, sel].reshape(-1)
             # every sampled row has its true next row (final rows, replay.py)
             lf = f_loss(team.f, hist, b.clamp_min(0), s_next, b >= 0)
-            y = (gain[:, sel] > self.label_threshold(ti)).reshape(-1)
+            threshold = self.label_threshold(ti)
+            y = (gain[:, sel] > threshold).reshape(-1)
             gmask = known[:, sel].reshape(-1)
             theta = self.policy.angles[b.clamp_min(0)] if self.cfg.g_theta_input else None
             lg = g_loss(team.g, hist_g, s_next, y, gmask & (b >= 0), theta)
             if cand is not None:
                 kk = cand[:, sel].reshape(hist.shape[0], -1)             # [B, C]
-                yc = (cand_gain[:, sel] > self.label_threshold(ti)).reshape(kk.shape)
+                yc = (cand_gain[:, sel] > threshold).reshape(kk.shape)
                 lg = lg + g_candidate_loss(team.g, team.f, hist, hist_g, kk,
                                            self.policy.angles[kk], yc, gmask & (b >= 0))
             opt.zero_grad()
